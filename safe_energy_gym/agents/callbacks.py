@@ -1,0 +1,130 @@
+"""Training callbacks: safety metrics per rollout (TensorBoard ``safety/*``) and atomic checkpoints.
+
+:class:`SafetyTally` is plain Python (testable without SB3): it reads the ``infos`` of every vectorized
+step. :func:`make_callbacks` wraps it in SB3 ``BaseCallback`` subclasses (SB3 is imported lazily).
+
+TensorBoard tags written at the end of every rollout:
+``safety/violations`` (steps with ``info["cost"] > 0`` so far, over all envs and runs of this folder),
+``safety/violations_rollout``, ``safety/cost_rate`` (violating steps / steps in the rollout),
+``safety/intervention_rate`` (steps where the filter changed the torque / steps), ``safety/h_min`` (min h
+over the rollout), ``safety/fallbacks`` (OSQP failures caught in the rollout), ``safety/uncertified``
+(ticks whose torque was not proven admissible, in the rollout) and ``safety/ep_cost_mean`` (mean violating
+steps per episode over the last 100 episodes).
+"""
+
+from __future__ import annotations
+
+import math
+
+
+class SafetyTally:
+    """Counts what the safety signals of ``info`` report, per rollout and in total.
+
+    ``previous``: totals of earlier runs of the same folder (from ``train_summary.json``) to continue.
+    """
+
+    TOTAL_KEYS = ("steps", "violations", "violation_ticks", "interventions", "fallbacks", "uncertified_ticks",
+                  "uncertified_steps", "episodes")
+
+    def __init__(self, previous: dict | None = None) -> None:
+        prev = previous or {}
+        self.total = {k: int(prev.get(k, 0)) for k in self.TOTAL_KEYS}
+        self.run = dict.fromkeys(self.TOTAL_KEYS, 0)
+        h = prev.get("h_min")
+        self.h_min_total = math.inf if h is None else float(h)
+        self.h_min_run = math.inf
+        self._new_rollout()
+
+    def _new_rollout(self) -> None:
+        self.roll = dict.fromkeys(self.TOTAL_KEYS, 0)
+        self.h_min_roll = math.inf
+
+    def update(self, infos, dones=None) -> None:
+        """Add one vectorized step: ``infos`` is the list of per-env info dicts."""
+        r = self.roll
+        for i, info in enumerate(infos):
+            r["steps"] += 1
+            if info.get("cost", 0.0) > 0:
+                r["violations"] += 1
+            r["violation_ticks"] += int(info.get("violation_ticks", 0))
+            h = info.get("h_min")
+            if h is not None and h < self.h_min_roll:
+                self.h_min_roll = float(h)
+            s = info.get("safety")
+            if s is not None:
+                if s.get("intervened"):
+                    r["interventions"] += 1
+                r["fallbacks"] += int(s.get("fallbacks", 0))
+                r["uncertified_ticks"] += int(s.get("uncertified_ticks", 0))
+                if not s.get("certified", True):
+                    r["uncertified_steps"] += 1
+            if dones is not None and dones[i]:
+                r["episodes"] += 1
+
+    def end_rollout(self) -> dict:
+        """Fold the rollout into the totals; return its metrics (the ``safety/*`` scalars)."""
+        r = self.roll
+        for k in self.TOTAL_KEYS:
+            self.total[k] += r[k]
+            self.run[k] += r[k]
+        self.h_min_total = min(self.h_min_total, self.h_min_roll)
+        self.h_min_run = min(self.h_min_run, self.h_min_roll)
+        steps = max(r["steps"], 1)
+        metrics = {
+            "safety/violations": self.total["violations"],
+            "safety/violations_rollout": r["violations"],
+            "safety/cost_rate": r["violations"] / steps,
+            "safety/intervention_rate": r["interventions"] / steps,
+            "safety/h_min": self.h_min_roll if math.isfinite(self.h_min_roll) else float("nan"),
+            "safety/fallbacks": r["fallbacks"],
+            "safety/uncertified": r["uncertified_ticks"],
+        }
+        self._new_rollout()
+        return metrics
+
+    def summary(self) -> dict:
+        """Totals of this run and of all runs of the folder (call after the last :meth:`end_rollout`)."""
+        def fin(x):
+            return x if math.isfinite(x) else None
+
+        return {
+            **{k: self.total[k] for k in self.TOTAL_KEYS},
+            "h_min": fin(self.h_min_total),
+            "this_run": {**self.run, "h_min": fin(self.h_min_run)},
+        }
+
+
+def make_callbacks(tally: SafetyTally, checkpoint=None, checkpoint_every: int = 0):
+    """SB3 callbacks: the safety metrics, and (if ``checkpoint``) ``checkpoint()`` every ``checkpoint_every`` steps."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SafetyMetricsCallback(BaseCallback):
+        """Feeds ``self.locals["infos"]`` to the tally; records ``safety/*`` at each rollout end."""
+
+        def _on_step(self) -> bool:
+            tally.update(self.locals["infos"], self.locals.get("dones"))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            for key, value in tally.end_rollout().items():
+                self.logger.record(key, value)
+            costs = [ep["episode_cost"] for ep in self.model.ep_info_buffer if "episode_cost" in ep]
+            if costs:
+                self.logger.record("safety/ep_cost_mean", sum(costs) / len(costs))
+
+    class AtomicCheckpointCallback(BaseCallback):
+        """Calls ``checkpoint()`` every ``checkpoint_every`` env steps (model + stats + summary, atomically)."""
+
+        def _init_callback(self) -> None:
+            self._last = self.model.num_timesteps
+
+        def _on_step(self) -> bool:
+            if self.model.num_timesteps - self._last >= checkpoint_every:
+                self._last = self.model.num_timesteps
+                checkpoint()
+            return True
+
+    out = [SafetyMetricsCallback()]
+    if checkpoint is not None and checkpoint_every > 0:
+        out.append(AtomicCheckpointCallback())
+    return out

@@ -1,0 +1,91 @@
+"""Benchmarks that publish figures (never timed asserts): ``safe-energy-gym bench [filter|env|train|safety|all]``.
+
+Each part returns records ``{"name", "value", "unit", "context"}``; :func:`run_bench` writes them to
+``bench.json`` and a readable ``bench.md`` in the output folder, with the machine in every context.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+from pathlib import Path
+
+PARTS = ("filter", "env", "train", "safety")
+
+
+def machine() -> str:
+    """CPU, cores, Python and package versions, for the records' context."""
+    import gymnasium
+    import numpy
+    import osqp
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    from .. import __version__
+
+    return (
+        f"{cpu}; {os.cpu_count()} cores; Python {platform.python_version()}; safe_energy_gym {__version__}; "
+        f"numpy {numpy.__version__}; gymnasium {gymnasium.__version__}; osqp {getattr(osqp, '__version__', '?')}"
+    )
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def run_bench(which: str = "all", out: str | os.PathLike = "bench-out", quick: bool = False,
+              progress=None) -> list[dict]:
+    """Run one part (or ``all``), write ``bench.json`` and ``bench.md`` into ``out``; return the records."""
+    from ..errors import InvalidParameterError
+
+    parts = PARTS if which == "all" else (which,)
+    if any(p not in PARTS for p in parts):
+        raise InvalidParameterError(f"bench: got {which!r}; expected one of {list(PARTS) + ['all']}.")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InvalidParameterError(f"--out: {out} is an existing file; expected a folder (it is created).")
+    out.mkdir(parents=True, exist_ok=True)
+    ctx = machine()
+    records: list[dict] = []
+    md: list[str] = [f"# safe_energy_gym benchmarks\n\nMachine: {ctx}\n"]
+    for part in parts:
+        if part == "filter":
+            from .filter import run as run_filter
+
+            recs = run_filter(quick=quick)
+        elif part == "env":
+            from .env import run as run_env
+
+            recs = run_env(quick=quick)
+        elif part == "train":
+            from .train import run as run_train
+
+            recs = run_train(quick=quick)
+        else:
+            from .safety import format_table
+            from .safety import run as run_safety
+
+            recs, rows = run_safety(quick=quick, progress=progress)
+            md.append("## safety\n\n" + format_table(rows) + "\n")
+        for r in recs:
+            r["context"] = f"{r.get('context', '')}; {ctx}".lstrip("; ")
+        records += recs
+        if part != "safety":
+            md.append(f"## {part}\n\n| name | value | unit |\n|---|---|---|")
+            md += [f"| {r['name']} | {r['value']:.4g} | {r['unit']} |" for r in recs]
+            md.append("")
+    _write_atomic(out / "bench.json", json.dumps(records, indent=1))
+    _write_atomic(out / "bench.md", "\n".join(md) + "\n")
+    return records

@@ -1,0 +1,95 @@
+"""Control barrier functions, CLFs, QP solvers and safety filters (pure math: numpy, math, osqp only).
+
+Formulations (``make_filter``): "sampled" (the default: sampled-data energy barriers, safe under
+zero-order-hold ticks with bounded torque), "paper" (:class:`PaperFilter`, the paper's model-free rows, continuous-time
+guarantee) and "model-based" (:class:`ModelBasedFilter`, nominal-mass HOCBF baseline).
+"""
+
+from __future__ import annotations
+
+from ..errors import InvalidParameterError
+from .base import FilterStats, SafetyFilter
+from .baseline import ModelBasedFilter
+from .clf import (
+    MFQPSolution,
+    clf_alpha,
+    clf_row,
+    mfqp_case_a,
+    mfqp_case_c,
+    mfqp_matrices,
+    pd_clf_value,
+    solve_mfqp,
+)
+from .constraints import PositionLimits, VelocityLimit
+from .osqp_backend import OSQPProjector
+from .paper_filter import PAPER_C, PaperFilter, default_bounds
+from .position import (
+    PositionRows,
+    alpha3,
+    composed_h,
+    compute_position_rows,
+    filter_position,
+    position_barrier,
+    position_barrier_dot,
+    position_min_norm_law,
+    position_rows,
+    position_rows_batch,
+    position_s_max,
+    project_position,
+    project_position_batch,
+)
+from .qp import QPSolution, max_row_violation, project_halfspace, solve_qp
+from .spec import SafetySpec
+from .velocity import (
+    arm_velocity_halfspace,
+    compute_arm_velocity_halfspace,
+    pendulum_position_law_paper,
+    pendulum_velocity_barrier_paper,
+    pendulum_velocity_law_paper,
+    pendulum_velocity_torque_max,
+    schur_complement,
+    task_inertia,
+    vc_min_norm_law,
+    velocity_barrier,
+    velocity_barrier_dot,
+    velocity_barrier_dot_reduced,
+    velocity_rows,
+    velocity_s_max,
+)
+
+# ---- formulation registry -------------------------------------------------------------------------
+from .sampled import SampledDataFilter  # noqa: E402  (the default formulation)
+
+FORMULATIONS: dict[str, type[SafetyFilter]] = {
+    "sampled": SampledDataFilter,
+    "paper": PaperFilter,
+    "model-based": ModelBasedFilter,
+}
+
+
+def make_filter(formulation: str, spec: SafetySpec, backend: str = "closed-form", **kw) -> SafetyFilter:
+    """Build the filter registered under ``formulation`` (see :data:`FORMULATIONS`) for ``spec``.
+
+    Extra keyword arguments go to the filter's constructor (e.g. ``bounds=``, ``c=``, ``gamma=``).
+    """
+    try:
+        cls = FORMULATIONS[formulation]
+    except (KeyError, TypeError):
+        raise InvalidParameterError(
+            f"formulation: got {formulation!r}; expected one of {sorted(FORMULATIONS)}."
+        ) from None
+    return cls(spec, backend=backend, **kw)
+
+
+__all__ = [
+    "FilterStats", "SafetyFilter", "SafetySpec", "PositionLimits", "VelocityLimit", "PaperFilter",
+    "ModelBasedFilter", "FORMULATIONS", "make_filter", "default_bounds", "PAPER_C", "OSQPProjector",
+    "QPSolution", "solve_qp", "project_halfspace", "max_row_violation", "MFQPSolution", "solve_mfqp",
+    "mfqp_case_a", "mfqp_case_c", "mfqp_matrices", "clf_alpha", "clf_row", "pd_clf_value", "PositionRows",
+    "alpha3", "composed_h", "compute_position_rows", "filter_position", "position_barrier",
+    "position_barrier_dot", "position_min_norm_law", "position_rows", "position_rows_batch", "position_s_max",
+    "project_position", "project_position_batch", "arm_velocity_halfspace", "compute_arm_velocity_halfspace",
+    "pendulum_position_law_paper", "pendulum_velocity_barrier_paper", "pendulum_velocity_law_paper",
+    "pendulum_velocity_torque_max", "schur_complement", "task_inertia", "vc_min_norm_law", "velocity_barrier",
+    "velocity_barrier_dot", "velocity_barrier_dot_reduced", "velocity_rows", "velocity_s_max",
+]

@@ -1,0 +1,265 @@
+"""Sampled-data energy barrier for the pendulum (59): safe under zero-order-hold ticks, bounded torque.
+
+Why not the paper's filter: its guarantee (Theorem 1, Corollary 1) assumes the law is re-evaluated
+continuously; held for a tick it is not safe and commands 1e6-1e8 N m. This formulation keeps the
+paper's idea (a kinetic-energy budget against a kinematic distance, only mass *bounds* known) and makes
+it hold tick by tick.
+
+Model known to the filter: theta_ddot = T w + (g/L) sin(theta) with w = 1/m unknown in
+[w_lo, w_hi] = [1/m_max, 1/m_min] (eq. (59): the gravity acceleration does not depend on m).
+
+Position limits. Per face (upper: sigma = +1, d = pi/2 - theta, v = theta_dot; lower: sigma = -1,
+d = theta + pi/2, v = -theta_dot) the braking barrier is
+
+    h_s = d - eps_d - v_+^2 / (2 a_b)                                                         (S1)
+
+i.e. the energy budget beta d - m v_+^2 / 2 with beta = m a_b: a kinetic-energy form in the paper's
+spirit, scaled so the unknown m cancels. a_b is a braking deceleration the actuator gives every
+mass in the interval: a_b = kappa (U w_lo - g/L), U the actuator limit. Within a tick with torque T
+held, the face acceleration sigma*theta_ddot(t) is bounded by
+
+    A(T) = max_w (sigma T) w + (g/L) min(1, sigma sin(theta0) + delta(T))                       (S2)
+
+with delta(T) = |v0| dt + (|T| w_hi + g/L) dt^2 / 2 >= |theta(t) - theta0| (sin is 1-Lipschitz).
+Then d(t) >= d0 - v0 t - A t^2/2 and v(t) <= v0 + A t on the tick, for the true mass. The filter
+admits T only if, with these worst-case bounds,
+
+    (i)  d(t) >= eps_d on the whole tick (no crossing inside the tick),
+    (ii) h_s(end of tick) >= (1 - lam) h_s(now).                                             (S3)
+
+Both are monotone in A and A is increasing in T (checked: w_lo > g w_hi dt^2 / 2), so each face gives a
+closed-form upper bound on sigma*T: the admissible set is an interval [T_lo, T_hi] and the filter
+clips the agent's torque into it and into [-U, U].
+
+Recursive feasibility (the guarantee): if h_s >= 0 at a tick and kappa satisfies
+U w_lo - g/L - e_max >= a_b (e_max: the drift term at the largest speed h_s >= 0 allows, checked at
+construction), full braking T = -sigma U makes the worst-case deceleration >= a_b, under which (S1) does
+not decrease, so (S3) holds for that face. At 1 kHz with U = 200 N m and m in [0.1, 10] kg the brake
+for one face never binds the opposite face (it is pi rad away); if both faces ever conflict, the filter
+returns the least-violating torque and reports ``certified=False``.
+
+Velocity limit theta_dot <= v_d: admit T only if v0 + A(T) dt <= v_d - eps_v (v is linear in t under
+the bound, so the whole tick is covered); full braking always satisfies it since U w_lo > g/L.
+
+Online identification (rigorous set membership): over a tick with torque T,
+Delta v = T w dt + (g/L) int sin(theta) dt, and |int sin(theta) - int sin(theta0 + v0 t)| <= abar dt^3/6
+with abar = |T| w_hi + g/L (plus a slack of 1e-9 rad/s + 1e-6 |Delta v| for the plant's own
+integration error; ticks that turn more than 0.02 rad are skipped, as a simulated plant is not
+accurate there). So each tick with |T| large enough yields an interval for w that contains
+the truth; it is intersected with the current one (which therefore only shrinks). a_b is recomputed
+from the new w_lo (it only grows, so h_s only grows: feasibility is kept).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..errors import InvalidParameterError
+from .base import SafetyFilter
+from .constraints import PositionLimits, VelocityLimit
+from .spec import SafetySpec
+
+
+class SampledPendulumFilter(SafetyFilter):
+    """Sampled-data filter for :class:`~safe_energy_gym.models.Pendulum` (see module docstring).
+
+    spec: the robot (tick_dt s, u_max N m, mass_range kg). kappa in (0, 1): share of the braking
+    authority used by the barrier. lam in (0, 1]: discrete decay rate of (S3). eps_d (rad), eps_v (rad/s):
+    margins to the limit. identify: narrow the mass interval online.
+    """
+
+    formulation = "sampled"
+
+    def __init__(
+        self,
+        spec: SafetySpec,
+        backend: str = "closed-form",
+        kappa: float = 0.9,
+        lam: float = 1.0,
+        eps_d: float = 1e-5,
+        eps_v: float = 1e-6,
+        identify: bool = True,
+    ) -> None:
+        super().__init__(spec, backend)
+        if spec.n != 1:
+            raise InvalidParameterError(f"SampledPendulumFilter: got a {spec.n}-DOF model; expected the pendulum.")
+        if not 0.0 < kappa < 1.0 or not 0.0 < lam <= 1.0:
+            raise InvalidParameterError(f"kappa={kappa}, lam={lam}: expected 0 < kappa < 1 and 0 < lam <= 1.")
+        self.kappa, self.lam, self.eps_d, self.eps_v, self.identify = kappa, lam, eps_d, eps_v, identify
+        self.dt = spec.tick_dt
+        self.U = spec.u_max[0]
+        self.gl = spec.model.g / spec.model.length
+        m_lo, m_hi = spec.mass_range
+        self.w_range0 = (1.0 / m_hi, 1.0 / m_lo)
+        c = spec.constraint
+        self.position = isinstance(c, PositionLimits)
+        if self.position:
+            self.lower, self.upper = c.lower[0], c.upper[0]
+            self.span = self.upper - self.lower
+        elif isinstance(c, VelocityLimit):
+            self.v_max = float(c.v_max)
+        self._osqp = None
+        self.reset()
+        self.guarantee = self._check_guarantee()
+
+    # ---- guarantee bookkeeping ----
+    def _braking(self, w_lo: float, w_hi: float) -> float:
+        """a_b (rad/s^2): kappa (U w_lo - g/L), or 0 if the actuator cannot out-brake gravity."""
+        return max(0.0, self.kappa * (self.U * w_lo - self.gl))
+
+    def _check_guarantee(self) -> dict:
+        """Check the conditions of the recursive-feasibility argument for the declared interval."""
+        w_lo, w_hi = self.w_range0
+        dt = self.dt
+        k = 0.5 * self.gl * w_hi * dt * dt
+        a_b = self._braking(w_lo, w_hi)
+        v_cap = math.sqrt(2.0 * a_b * self.span) if self.position else 0.0
+        e_max = self.gl * (v_cap * dt + 0.5 * (self.U * w_hi + self.gl) * dt * dt)
+        ok = (
+            a_b > 0.0
+            and w_lo > k
+            and self.U * (w_lo - k) - self.gl - e_max >= a_b
+        )
+        return {
+            "certified_config": bool(ok),
+            "a_b": a_b,
+            "tick_dt": dt,
+            "u_max": self.U,
+            "mass_range": self.spec.mass_range,
+            "initial_set": (
+                "|v toward each limit| <= sqrt(2 a_b (d - eps_d))" if self.position else "theta_dot <= v_d - eps_v"
+            ),
+        }
+
+    def reset(self) -> None:
+        self.w_lo, self.w_hi = self.w_range0
+        self.a_b = self._braking(self.w_lo, self.w_hi)
+        self._prev = None  # (theta, theta_dot, T) of the last tick
+
+    # ---- identification ----
+    def _identify(self, th: float, om: float) -> None:
+        th0, om0, T = self._prev
+        dt = self.dt
+        if abs(T) * dt * self.w_lo < 1e-7:  # too little excitation to learn anything useful
+            return
+        if (abs(om0) + abs(om)) * dt > 0.04:
+            # Over 0.02 rad per tick a plant simulated (or sampled) at this rate departs from the
+            # continuous model by more than the bound below accounts for: learn nothing.
+            return
+        gl = self.gl
+        if abs(om0) > 1e-9:
+            s_c = (math.cos(th0) - math.cos(th0 + om0 * dt)) / om0
+        else:
+            s_c = math.sin(th0) * dt
+        abar = abs(T) * self.w_hi + gl
+        err = gl * abar * dt**3 / 6.0 + 1e-9 + 1e-6 * abs(om - om0)
+        dv = om - om0
+        lo = (dv - gl * s_c - err) / (T * dt)
+        hi = (dv - gl * s_c + err) / (T * dt)
+        if lo > hi:
+            lo, hi = hi, lo
+        new_lo, new_hi = max(self.w_lo, lo), min(self.w_hi, hi)
+        if new_lo <= new_hi:
+            self.w_lo, self.w_hi = new_lo, new_hi
+            self.a_b = self._braking(self.w_lo, self.w_hi)
+        # An empty intersection means the measurement left the model (e.g. an unmodelled disturbance):
+        # keep the old interval rather than trusting it.
+
+    # ---- per-face bounds ----
+    def _accel_bound_inv(self, a_star: float, sig_sin: float, om0: float) -> float:
+        """Largest sigma*T (N m) whose worst-case face acceleration A(T) of (S2) is <= a_star.
+
+        A(T_f) = T_f w(T_f) + (g/L) min(1, base + kk |T_f|), w = w_hi for T_f >= 0 else w_lo, is
+        continuous, increasing and piecewise linear, so it is inverted piece by piece.
+        """
+        if a_star == -math.inf:
+            return -math.inf
+        dt, gl = self.dt, self.gl
+        base = sig_sin + abs(om0) * dt + 0.5 * gl * dt * dt
+        kk = 0.5 * self.w_hi * dt * dt
+        pos = a_star >= gl * min(1.0, base)
+        w, sgn = (self.w_hi, 1.0) if pos else (self.w_lo, -1.0)
+        t = (a_star - gl * base) / (w + sgn * gl * kk)
+        if base + kk * abs(t) > 1.0:
+            t = (a_star - gl) / w
+        return t
+
+    def _accel(self, t_f: float, sig_sin: float, om0: float) -> float:
+        dt = self.dt
+        gl = self.gl
+        w = self.w_hi if t_f >= 0.0 else self.w_lo
+        delta = abs(om0) * dt + 0.5 * (abs(t_f) * self.w_hi + gl) * dt * dt
+        return t_f * w + gl * min(1.0, sig_sin + delta)
+
+    def _face_a_star(self, d0: float, v0: float) -> float:
+        """Largest worst-case face acceleration A (rad/s^2) satisfying (S3) (i) and (ii)."""
+        dt, a_b, eps = self.dt, self.a_b, self.eps_d
+        if a_b <= 0.0:
+            return -math.inf
+        h0 = d0 - eps - max(v0, 0.0) ** 2 / (2.0 * a_b)
+        target = (1.0 - self.lam) * max(h0, 0.0)
+        # (ii): h_end(A) = d0 - eps - v0 dt - A dt^2/2 - (v0 + A dt)_+^2 / (2 a_b) >= target
+        r = d0 - eps - 0.5 * v0 * dt - target
+        if r >= 0.0:
+            x = a_b * (-0.5 * dt + math.sqrt(0.25 * dt * dt + 2.0 * r / a_b))
+            a_ii = (x - v0) / dt
+        else:
+            a_ii = 2.0 * (d0 - eps - v0 * dt - target) / (dt * dt)
+        # (i): min over the tick of d0 - v0 t - A t^2 / 2 >= eps
+        a_i = 2.0 * (d0 - eps - v0 * dt) / (dt * dt)
+        if v0 > 0.0 and a_i < -v0 / dt:
+            a_i = -v0 * v0 / (2.0 * max(d0 - eps, 1e-300))
+        return min(a_ii, a_i)
+
+    def _interval(self, th: float, om: float) -> tuple[float, float]:
+        """Admissible torque interval [T_lo, T_hi] (N m) before the actuator box."""
+        s = math.sin(th)
+        if self.position:
+            t_hi = self._accel_bound_inv(self._face_a_star(self.upper - th, om), s, om)
+            t_lo = -self._accel_bound_inv(self._face_a_star(th - self.lower, -om), -s, om)
+        else:
+            a_star = (self.v_max - self.eps_v - om) / self.dt
+            t_hi = self._accel_bound_inv(a_star, s, om)
+            t_lo = -math.inf
+        return t_lo, t_hi
+
+    def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
+        th, om, t_ref = q[0], dq[0], u_ref[0]
+        if self.identify and self._prev is not None:
+            self._identify(th, om)
+        t_lo, t_hi = self._interval(th, om)
+        lo, hi = max(t_lo, -self.U), min(t_hi, self.U)
+        fallback = False
+        if lo <= hi:
+            certified = True
+            if self.backend == "osqp":
+                t, fallback = self._solve_osqp(t_ref, lo, hi)
+            else:
+                t = min(max(t_ref, lo), hi)
+        else:
+            # No admissible torque: brake toward the face that needs it most (least violating).
+            certified = False
+            if t_hi < -self.U:
+                t = -self.U
+            elif t_lo > self.U:
+                t = self.U
+            else:
+                t = 0.5 * (t_lo + t_hi)
+        self._prev = (th, om, t)
+        self._record(u_ref, (t,), certified, fallback)
+        return (t,)
+
+    def _solve_osqp(self, t_ref: float, lo: float, hi: float) -> tuple[float, bool]:
+        """The same 1-D QP min (T - T_ref)^2 s.t. lo <= T <= hi through OSQP (fallback counted)."""
+        from .osqp_backend import OSQPProjector
+
+        if self._osqp is None:
+            self._osqp = OSQPProjector(1, 2, u_max=(self.U,))
+        big = 1e9  # the box |T| <= U is passed separately; infinite interval ends become inactive rows
+        sol, fallback = self._osqp.solve([[1.0], [-1.0]], [min(hi, big), min(-lo, big)], [t_ref])
+        return min(max(sol.x[0], lo), hi), fallback
+
+    @property
+    def mass_interval(self) -> tuple[float, float]:
+        """The identified mass interval (kg): always contains the true mass."""
+        return (1.0 / self.w_hi, 1.0 / self.w_lo)

@@ -1,0 +1,85 @@
+"""The ``safe-energy-gym`` console script: ``train | evaluate | reproduce | bench``.
+
+Each sub-command's options live next to its code (``agents/cli.py``, ``paper.py``, ``bench``); this
+module only dispatches. Errors print one line naming the fix and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .errors import SafeEnergyGymError
+
+#: sub-command -> (module with add_arguments(parser) and run_cli(args) -> int, help)
+COMMANDS = {
+    "train": ("safe_energy_gym.agents.cli", "train PPO (stable-baselines3) with the safety filter"),
+    "evaluate": ("safe_energy_gym.agents.evaluate_cli", "evaluate a saved agent over a grid of masses"),
+    "reproduce": ("safe_energy_gym.paper", "regenerate the paper's Figs. 2-4 and their tables"),
+    "bench": ("safe_energy_gym.cli", "benchmarks: filter | env | train | safety | all"),
+}
+
+
+class CLIError(SafeEnergyGymError):
+    """A command-line error: the message names the fix."""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``bench``."""
+    p.add_argument("which", nargs="?", default="all", choices=["filter", "env", "train", "safety", "all"],
+                   help="which benchmark to run (default: all)")
+    p.add_argument("--out", default="bench-out", help="output folder for bench.json and bench.md (default: bench-out)")
+    p.add_argument("--quick", action="store_true", help="short runs (a smoke test, not figures to publish)")
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+    from .bench.safety import format_table
+
+    def progress(row):
+        print(format_table([row]).splitlines()[-1], flush=True)
+
+    records = run_bench(args.which, args.out, quick=args.quick, progress=progress)
+    for r in records:
+        if not r["name"].startswith("safety/"):
+            print(f"{r['name']:<60} {r['value']:>12.4g} {r['unit']}")
+    print(f"wrote {args.out}/bench.json and {args.out}/bench.md")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="safe-energy-gym",
+        description="Energy-based CBF safety filters for RL on robots with unknown masses.",
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"safe-energy-gym {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="{train,evaluate,reproduce,bench}")
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run_cli)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_run", None) is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except SafeEnergyGymError as exc:
+        print(f"safe-energy-gym {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
