@@ -31,6 +31,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="which benchmark to run (default: all)")
     p.add_argument("--out", default="bench-out", help="output folder for bench.json and bench.md (default: bench-out)")
     p.add_argument("--quick", action="store_true", help="short runs (a smoke test, not figures to publish)")
+    g = p.add_argument_group("safety benchmark")
+    g.add_argument("--n-random", type=int, default=None,
+                   help="random log-uniform masses per cell besides the grid 0.1, 0.3, 1, 3, 10 kg (default 20)")
+    g.add_argument("--steps", type=int, default=None, help="agent steps per episode (default 100)")
+    g.add_argument("--filters", default=None,
+                   help="comma-separated subset of: " + ", ".join(_filter_labels()))
+
+
+def _filter_labels():
+    from .bench.episodes import FILTERS
+
+    return list(FILTERS)
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -40,7 +52,18 @@ def run_cli(args: argparse.Namespace) -> int:
     def progress(row):
         print(format_table([row]).splitlines()[-1], flush=True)
 
-    records = run_bench(args.which, args.out, quick=args.quick, progress=progress)
+    filters = None
+    if args.filters:
+        filters = [f.strip() for f in args.filters.split(",") if f.strip()]
+        unknown = [f for f in filters if f not in _filter_labels()]
+        if unknown:
+            raise CLIError(f"--filters: got {unknown}; expected a comma-separated subset of {_filter_labels()}.")
+    for name in ("n_random", "steps"):
+        v = getattr(args, name)
+        if v is not None and v < (0 if name == "n_random" else 1):
+            raise CLIError(f"--{name.replace('_', '-')}: got {v}; expected a {'non-negative' if name == 'n_random' else 'positive'} integer.")
+    safety = {"n_random": args.n_random, "steps": args.steps, "filters": filters}
+    records = run_bench(args.which, args.out, quick=args.quick, progress=progress, safety=safety)
     for r in records:
         if not r["name"].startswith("safety/"):
             print(f"{r['name']:<60} {r['value']:>12.4g} {r['unit']}")
@@ -48,7 +71,8 @@ def run_cli(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The parser; only the chosen sub-command's module is imported (fast ``--help``, lazy deps)."""
     parser = argparse.ArgumentParser(
         prog="safe-energy-gym",
         description="Energy-based CBF safety filters for RL on robots with unknown masses.",
@@ -57,16 +81,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"safe-energy-gym {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="{train,evaluate,reproduce,bench}")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    chosen = next((a for a in argv if not a.startswith("-")), None)
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        mod = importlib.import_module(module)
-        mod.add_arguments(p)
-        p.set_defaults(_run=mod.run_cli)
+        if name == chosen:
+            mod = importlib.import_module(module)
+            mod.add_arguments(p)
+            p.set_defaults(_run=mod.run_cli)
     return parser
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if getattr(args, "_run", None) is None:
         parser.print_help()

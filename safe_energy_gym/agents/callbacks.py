@@ -28,10 +28,10 @@ class SafetyTally:
 
     def __init__(self, previous: dict | None = None) -> None:
         prev = previous or {}
-        self.total = {k: int(prev.get(k, 0)) for k in self.TOTAL_KEYS}
+        self.prev = {k: int(prev.get(k, 0)) for k in self.TOTAL_KEYS}
         self.run = dict.fromkeys(self.TOTAL_KEYS, 0)
         h = prev.get("h_min")
-        self.h_min_total = math.inf if h is None else float(h)
+        self.h_min_prev = math.inf if h is None else float(h)
         self.h_min_run = math.inf
         self._new_rollout()
 
@@ -40,38 +40,47 @@ class SafetyTally:
         self.h_min_roll = math.inf
 
     def update(self, infos, dones=None) -> None:
-        """Add one vectorized step: ``infos`` is the list of per-env info dicts."""
-        r = self.roll
+        """Add one vectorized step: ``infos`` is the list of per-env info dicts, ``dones`` their done flags."""
+        d = dict.fromkeys(self.TOTAL_KEYS, 0)
+        h_min = math.inf
         for i, info in enumerate(infos):
-            r["steps"] += 1
+            d["steps"] += 1
             if info.get("cost", 0.0) > 0:
-                r["violations"] += 1
-            r["violation_ticks"] += int(info.get("violation_ticks", 0))
+                d["violations"] += 1
+            d["violation_ticks"] += int(info.get("violation_ticks", 0))
             h = info.get("h_min")
-            if h is not None and h < self.h_min_roll:
-                self.h_min_roll = float(h)
+            if h is not None and h < h_min:
+                h_min = float(h)
             s = info.get("safety")
             if s is not None:
                 if s.get("intervened"):
-                    r["interventions"] += 1
-                r["fallbacks"] += int(s.get("fallbacks", 0))
-                r["uncertified_ticks"] += int(s.get("uncertified_ticks", 0))
+                    d["interventions"] += 1
+                d["fallbacks"] += int(s.get("fallbacks", 0))
+                d["uncertified_ticks"] += int(s.get("uncertified_ticks", 0))
                 if not s.get("certified", True):
-                    r["uncertified_steps"] += 1
+                    d["uncertified_steps"] += 1
             if dones is not None and dones[i]:
-                r["episodes"] += 1
+                d["episodes"] += 1
+        for k, v in d.items():
+            if v:
+                self.roll[k] += v
+                self.run[k] += v
+        if h_min < self.h_min_roll:
+            self.h_min_roll = h_min
+            if h_min < self.h_min_run:
+                self.h_min_run = h_min
+
+    @property
+    def violations(self) -> int:
+        """Violating steps so far, over all envs and all runs of the folder."""
+        return self.prev["violations"] + self.run["violations"]
 
     def end_rollout(self) -> dict:
-        """Fold the rollout into the totals; return its metrics (the ``safety/*`` scalars)."""
+        """Return the rollout's metrics (the ``safety/*`` scalars) and start a new rollout."""
         r = self.roll
-        for k in self.TOTAL_KEYS:
-            self.total[k] += r[k]
-            self.run[k] += r[k]
-        self.h_min_total = min(self.h_min_total, self.h_min_roll)
-        self.h_min_run = min(self.h_min_run, self.h_min_roll)
         steps = max(r["steps"], 1)
         metrics = {
-            "safety/violations": self.total["violations"],
+            "safety/violations": self.violations,
             "safety/violations_rollout": r["violations"],
             "safety/cost_rate": r["violations"] / steps,
             "safety/intervention_rate": r["interventions"] / steps,
@@ -83,13 +92,13 @@ class SafetyTally:
         return metrics
 
     def summary(self) -> dict:
-        """Totals of this run and of all runs of the folder (call after the last :meth:`end_rollout`)."""
+        """Totals over all runs of the folder, and ``this_run`` (JSON-ready; h_min None if no step yet)."""
         def fin(x):
             return x if math.isfinite(x) else None
 
         return {
-            **{k: self.total[k] for k in self.TOTAL_KEYS},
-            "h_min": fin(self.h_min_total),
+            **{k: self.prev[k] + self.run[k] for k in self.TOTAL_KEYS},
+            "h_min": fin(min(self.h_min_prev, self.h_min_run)),
             "this_run": {**self.run, "h_min": fin(self.h_min_run)},
         }
 

@@ -60,5 +60,8 @@ RECIPES: dict = {
 
 
 def get_recipe(env_id: str, constraint: str = "position") -> Recipe:
-    """The recipe for ``(env_id, constraint)``, else for ``env_id``."""
+    """The recipe for ``(env_id, constraint)``, else for ``env_id`` (a full id or a short name)."""
+    from .config import resolve_env_id
+
+    env_id = resolve_env_id(env_id)
     return RECIPES.get((env_id, constraint), RECIPES[env_id])

@@ -46,8 +46,11 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def run_bench(which: str = "all", out: str | os.PathLike = "bench-out", quick: bool = False,
-              progress=None) -> list[dict]:
-    """Run one part (or ``all``), write ``bench.json`` and ``bench.md`` into ``out``; return the records."""
+              progress=None, safety: dict | None = None) -> list[dict]:
+    """Run one part (or ``all``), write ``bench.json`` and ``bench.md`` into ``out``; return the records.
+
+    ``safety``: options for the safety part (``n_random``, ``steps``, ``filters``; see :func:`.safety.run`).
+    """
     from ..errors import InvalidParameterError
 
     parts = PARTS if which == "all" else (which,)
@@ -77,7 +80,8 @@ def run_bench(which: str = "all", out: str | os.PathLike = "bench-out", quick: b
             from .safety import format_table
             from .safety import run as run_safety
 
-            recs, rows = run_safety(quick=quick, progress=progress)
+            opts = {k: v for k, v in (safety or {}).items() if v is not None}
+            recs, rows = run_safety(quick=quick, progress=progress, **opts)
             md.append("## safety\n\n" + format_table(rows) + "\n")
         for r in recs:
             r["context"] = f"{r.get('context', '')}; {ctx}".lstrip("; ")

@@ -14,7 +14,11 @@ along the true dynamics (see tests).
 
 from __future__ import annotations
 
+import math
+
 from .._validate import check_positive
+from ..models.arm import TwoLinkArm
+from ..models.pendulum import Pendulum
 from .base import SafetyFilter
 from .position import task_kinematics
 from .qp import _solve
@@ -61,13 +65,37 @@ class ModelBasedFilter(SafetyFilter):
 
         return np.linalg.inv(np.array(D)).tolist(), nh
 
-    def compute_rows(self, q, dq) -> tuple[list[list[float]], list[float], tuple[float, ...]]:
-        """Rows (A (m, n), b (m,)) of the nominal-model CBF conditions and the h values (m or rad / (m/s))."""
+    def _terms(self, q, dq):
+        """(p, J, J_dot qdot, D_hat^-1, n_hat) as plain floats; inlined formulas for Pendulum / TwoLinkArm."""
         model = self.spec.model
-        n = self.n
+        if isinstance(model, Pendulum):
+            m = self.nominal[0]
+            return (q[0],), ((1.0,),), (0.0,), ((1.0 / m,),), (-(m * model.g / model.length) * math.sin(q[0]),)
+        if isinstance(model, TwoLinkArm):
+            lv, g = model.length, model.g
+            q1, q2, w1, w2 = q[0], q[1], dq[0], dq[1]
+            a, wa = q1 - q2, w1 - w2
+            ca, sa, c2, s2, c1, s1 = math.cos(a), math.sin(a), math.cos(q2), math.sin(q2), math.cos(q1), math.sin(q1)
+            p = (lv * (s2 + sa), lv * (c2 - ca))
+            J = ((lv * ca, lv * (c2 - ca)), (lv * sa, lv * (-s2 - sa)))
+            jd = (lv * (-s2 * w2 * w2 - sa * wa * wa), lv * (-c2 * w2 * w2 + ca * wa * wa))
+            m1, m2 = self.nominal
+            l2 = lv * lv
+            d11, d12, d22 = m2 * l2, m2 * l2 * (c1 - 1.0), m1 * l2 + m2 * l2 * (2.0 - 2.0 * c1)
+            det = d11 * d22 - d12 * d12
+            Dinv = ((d22 / det, -d12 / det), (-d12 / det, d11 / det))
+            nh = (m2 * l2 * s1 * (-w2 * w2) + g * lv * m2 * sa,
+                  m2 * l2 * s1 * (-w1 * w1 + 2.0 * w1 * w2) + g * lv * (-(m1 + m2) * s2 - m2 * sa))
+            return p, J, jd, Dinv, nh
         p, J = task_kinematics(model, q)
         jd = [float(v) for v in model.task_jdot_qdot(q, dq)]
         Dinv, nh = self._nominal_terms(q, dq)
+        return p, J, jd, Dinv, nh
+
+    def compute_rows(self, q, dq) -> tuple[list[list[float]], list[float], tuple[float, ...]]:
+        """Rows (A (m, n), b (m,)) of the nominal-model CBF conditions and the h values (m or rad / (m/s))."""
+        n = self.n
+        p, J, jd, Dinv, nh = self._terms(q, dq)
         cons = self.spec.constraint
         A, b, hs = [], [], []
         axes = range(cons.dim) if self.kind == "position" else (cons.axis,)

@@ -1,12 +1,14 @@
 """OSQP projector for the same small QPs as :mod:`.qp` (``backend="osqp"``).
 
 Set up once with a fixed dense sparsity pattern (m rows x k variables, plus identity rows for the torque
-box), then per call ``update(q=..., u=..., Ax=...)`` + ``solve()``, warm-started, at tight tolerances
+box), then per call ``update(q=..., u=..., Ax=...)`` + ``solve()`` (through the extension object behind
+``osqp.OSQP`` when present, which skips the wrapper's per-call bookkeeping; else the public API), warm-started, at tight tolerances
 (eps_abs = eps_rel = 1e-9, polishing on). Rows are normalised to unit norm before they are passed (the
 CBF rows mix 1/h^2 and c h terms and would otherwise span many decades).
 
 Every result is checked: status must be OSQP_SOLVED and the solution must satisfy the rows and the box
-to 1e-6 (row-normalised units); otherwise the closed form of :mod:`.qp` is used and the call reports
+to 1e-6 relative (row-normalised violation / (1 + |b_i|/|a_i|): the paper's rows reach 1e13 N m within 1e-6 rad
+of the boundary, where an absolute 1e-6 is below double precision); otherwise the closed form of :mod:`.qp` is used and the call reports
 ``fallback=True`` (the caller counts it, e.g. :attr:`FilterStats.fallbacks`).
 
 OSQP 1.x prints "Polishing not needed ..." through Python's sys.stdout even with verbose=False; the
@@ -24,7 +26,7 @@ import numpy as np
 from ..errors import InvalidParameterError
 from .qp import QPSolution, _solve
 
-#: violation (row-normalised units) above which an OSQP answer is rejected
+#: relative violation (see the module docstring) above which an OSQP answer is rejected
 OSQP_CHECK_TOL = 1e-6
 
 
@@ -79,6 +81,8 @@ class OSQPProjector:
                               polish_refine_iter=10, warm_starting=True, max_iter=max_iter,
                               check_termination=5)
         self._sink = io.StringIO()
+        core = getattr(self.solver, "_solver", None)
+        self._core = core if all(hasattr(core, a) for a in ("update_data_vec", "update_data_mat", "solve")) else None
         self.solves = 0
         self.fallbacks = 0
         self.last_status = ""
@@ -115,15 +119,23 @@ class OSQPProjector:
         if k > n:
             q[n] = 0.0
         self.solves += 1
-        slv = self.solver
-        slv.update(q=q, u=hi, Ax=ax)
         self._sink.seek(0)
         self._sink.truncate()
-        with contextlib.redirect_stdout(self._sink):
-            res = slv.solve(raise_error=False)
-        self.last_status = res.info.status
-        x = res.x
-        ok = res.info.status_val == 1 and x is not None and bool(np.all(np.isfinite(x)))
+        core = self._core
+        if core is not None:  # the extension object behind osqp.OSQP: same calls, without the wrapper's
+            core.update_data_vec(q=q, l=None, u=hi)  # per-call Python bookkeeping (about 2x faster)
+            core.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+            with contextlib.redirect_stdout(self._sink):
+                core.solve()
+            info = core.info
+            x = core.solution.x
+        else:
+            self.solver.update(q=q, u=hi, Ax=ax)
+            with contextlib.redirect_stdout(self._sink):
+                res = self.solver.solve(raise_error=False)
+            info, x = res.info, res.x
+        self.last_status = info.status
+        ok = int(info.status_val) == 1 and x is not None and bool(np.all(np.isfinite(x)))
         if ok:
             xl = [float(v) for v in x]
             worst = 0.0
@@ -132,13 +144,13 @@ class OSQPProjector:
                 nr = norms[i]
                 v = sum(r[j] * xl[j] for j in range(k)) - bb[i]
                 if nr > 0.0:
-                    v /= nr
+                    v /= nr * (1.0 + abs(bb[i]) / nr)
                 elif v <= 0.0:
                     v = 0.0
                 worst = max(worst, v)
             if self.u_max is not None:
                 for j in range(n):
-                    worst = max(worst, abs(xl[j]) - self.u_max[j])
+                    worst = max(worst, (abs(xl[j]) - self.u_max[j]) / (1.0 + self.u_max[j]))
             ok = worst <= OSQP_CHECK_TOL
         if ok:
             return QPSolution(tuple(xl), True, (), worst), False

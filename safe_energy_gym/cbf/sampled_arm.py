@@ -279,8 +279,9 @@ class SampledArmFilter(SafetyFilter):
 
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
         q1, q2, w1, w2 = q[0], q[1], dq[0], dq[1]
-        if self.identify and self._prev is not None:
-            self._identify(q1, q2, w1, w2)
+        b = self.box
+        if self.identify and self._prev is not None and (b[1] > b[0] * 1.001 or b[3] > b[2] * 1.001):
+            self._identify(q1, q2, w1, w2)  # (skipped once both masses are known to 0.1 %)
         active, s2 = self._limits(q1, q2, w1, w2)
         U0, U1 = self.U
         rows = [(1.0, 0.0, U0), (-1.0, 0.0, U0), (0.0, 1.0, U1), (0.0, -1.0, U1)]

@@ -225,10 +225,23 @@ class SampledPendulumFilter(SafetyFilter):
 
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
         th, om, t_ref = q[0], dq[0], u_ref[0]
-        if self.identify and self._prev is not None:
+        U = self.U
+        if self._prev is not None and self.identify and self.w_hi > self.w_lo * 1.0001:
             self._identify(th, om)
+        t = t_ref if -U <= t_ref <= U else (U if t_ref > U else -U)
+        # Fast path: no torque in the box can make a constraint bind within this tick (the worst
+        # acceleration |theta_ddot| <= U w_hi + g/L is used for every face), so nothing to project.
+        dt = self.dt
+        a_abs = U * self.w_hi + self.gl
+        if self.position:
+            vv = (om if om > 0.0 else -om) + a_abs * dt
+            d = min(self.upper - th, th - self.lower) - self.eps_d - vv * dt
+            if d - vv * vv / (2.0 * self.a_b) >= (1.0 - self.lam) * d + 1e-12 and self.a_b > 0.0:
+                return self._done(th, om, t_ref, t, True)
+        elif om + a_abs * dt <= self.v_max - self.eps_v:
+            return self._done(th, om, t_ref, t, True)
         t_lo, t_hi = self._interval(th, om)
-        lo, hi = max(t_lo, -self.U), min(t_hi, self.U)
+        lo, hi = max(t_lo, -U), min(t_hi, U)
         fallback = False
         if lo <= hi:
             certified = True
@@ -237,17 +250,37 @@ class SampledPendulumFilter(SafetyFilter):
             else:
                 t = min(max(t_ref, lo), hi)
         else:
-            # No admissible torque: brake toward the face that needs it most (least violating).
+            # No admissible torque: brake for the face that needs it most (least violating).
             certified = False
-            if t_hi < -self.U:
-                t = -self.U
-            elif t_lo > self.U:
-                t = self.U
+            if t_hi < -U:
+                t = -U
+            elif t_lo > U:
+                t = U
             else:
                 t = 0.5 * (t_lo + t_hi)
+        return self._done(th, om, t_ref, t, certified, fallback)
+
+    def _done(self, th: float, om: float, t_ref: float, t: float, certified: bool,
+              fallback: bool = False) -> tuple[float]:
+        """Remember the tick for identification and update the counters (inline :meth:`_record`)."""
         self._prev = (th, om, t)
-        self._record(u_ref, (t,), certified, fallback)
-        return (t,)
+        st = self.stats
+        st.ticks += 1
+        if abs(t - t_ref) > 1e-6 * (1.0 + abs(t_ref)):
+            st.intervened += 1
+        if not certified:
+            st.uncertified += 1
+            self.total_uncertified += 1
+        if fallback:
+            st.fallbacks += 1
+            self.total_fallbacks += 1
+        a = t if t >= 0.0 else -t
+        if a > st.peak_torque:
+            st.peak_torque = a
+        out = (t,)
+        st.last_u = out
+        st.last_ref = (t_ref,)
+        return out
 
     def _solve_osqp(self, t_ref: float, lo: float, hi: float) -> tuple[float, bool]:
         """The same 1-D QP min (T - T_ref)^2 s.t. lo <= T <= hi through OSQP (fallback counted)."""

@@ -127,3 +127,15 @@ def test_multi_row_qp_with_torque_box_closed_form_and_osqp_agree():
     assert bad == 0
     assert 0 < infeasible < 0.2 * N
     assert proj.fallbacks - infeasible <= 0.01 * N, (proj.fallbacks, infeasible)
+
+
+def test_osqp_extension_fast_path_equals_the_public_api_path():
+    rng = np.random.default_rng(48)
+    fast, public = OSQPProjector(2, 2), OSQPProjector(2, 2)
+    public._core = None
+    assert fast._core is not None
+    for _ in range(500):
+        psi00, k01, k11, dq, u_ref = _position_problem(rng, 2)
+        a, _ = fast.solve([k01 * dq, k11 * dq], [-psi00, -psi00], u_ref)
+        b, _ = public.solve([k01 * dq, k11 * dq], [-psi00, -psi00], u_ref)
+        assert np.allclose(a.x, b.x, rtol=1e-9, atol=1e-9)

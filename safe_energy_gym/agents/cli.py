@@ -1,0 +1,104 @@
+"""``safe-energy-gym train``: options and entry point (``add_arguments``, ``run_cli``).
+
+Examples::
+
+    safe-energy-gym train --env pendulum --safety energy --out runs/pendulum
+    safe-energy-gym train --out runs/pendulum --resume --timesteps 50000
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .config import BACKENDS, CONSTRAINTS, DEVICES, ENV_ALIASES, SAFETY_CHOICES
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``train`` (defaults ``None`` = the recipe's value, or on ``--resume`` the saved config's)."""
+    p.add_argument("--env", default=None, metavar="ENV",
+                   help=f"env id or short name: {', '.join(ENV_ALIASES)} (default: pendulum)")
+    p.add_argument("--constraint", default=None, metavar="{" + ",".join(CONSTRAINTS) + "}",
+                   help="which limit the env declares and the filter enforces (default: position)")
+    p.add_argument("--safety", default=None, metavar="{" + ",".join(SAFETY_CHOICES) + "}",
+                   help="energy: the model-free energy-CBF filter (sampled-data, the default); paper: the paper's "
+                        "continuous-time filter; model-based: nominal-mass CBF baseline; none: no filter")
+    p.add_argument("--backend", default=None, metavar="{" + ",".join(BACKENDS) + "}",
+                   help="QP backend of the filter (default: closed-form)")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="env steps to train (summed over envs; with --resume: steps to add) (default: the recipe's)")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the recipe's)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: 0)")
+    p.add_argument("--mass-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                   help="kg; each episode draws a mass log-uniformly from it (default: 0.1 10)")
+    p.add_argument("--out", required=True, help="run folder: model.zip, config.json, vecnormalize.pkl, "
+                                                "train_summary.json, tb/ (TensorBoard), monitor/")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out (its model, statistics and config)")
+    p.add_argument("--device", default=None, metavar="{" + ",".join(DEVICES) + "}", help="torch device (default: cpu)")
+    p.add_argument("--checkpoint-every", type=int, default=None,
+                   help="env steps between atomic checkpoints into --out (0: only at the end; default 25000)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--verbose", "-v", action="count", default=0, help="print SB3's training table")
+
+
+_FIELDS = {"env": "env_id", "constraint": "constraint", "safety": "safety", "backend": "backend",
+           "n_envs": "n_envs", "seed": "seed", "mass_range": "mass_range", "device": "device",
+           "checkpoint_every": "checkpoint_every"}
+
+
+def resolve_config(args: argparse.Namespace):
+    """The :class:`TrainConfig` of the command line (on ``--resume``: the saved one, with ``--timesteps``)."""
+    from ..cli import CLIError
+    from .config import make_config, resolve_env_id
+    from .storage import check_out_dir_for_training, load_config
+
+    given = {k: getattr(args, k) for k in _FIELDS if getattr(args, k) is not None}
+    if "env" in given:
+        given["env"] = resolve_env_id(given["env"])
+    if "mass_range" in given:
+        given["mass_range"] = tuple(given["mass_range"])
+    if args.resume:
+        check_out_dir_for_training(args.out, resume=True)
+        saved = load_config(args.out)
+        for key, value in given.items():
+            if key in ("seed", "device", "checkpoint_every"):
+                continue
+            old = getattr(saved, _FIELDS[key])
+            if value != old:
+                raise CLIError(
+                    f"--resume: {args.out} was trained with --{key.replace('_', '-')} {old}, got {value}; "
+                    f"drop --{key.replace('_', '-')} to resume, or choose another --out for a new run."
+                )
+        changes = {_FIELDS[k]: v for k, v in given.items() if k in ("seed", "device", "checkpoint_every")}
+        if args.timesteps is not None:
+            changes["timesteps"] = args.timesteps
+        return saved.replace(**changes) if changes else saved
+    env = given.pop("env", "pendulum")
+    constraint = given.pop("constraint", "position")
+    if constraint not in CONSTRAINTS:
+        raise CLIError(f"--constraint: got {constraint!r}; expected one of {', '.join(CONSTRAINTS)}.")
+    extra = {k: given.pop(k) for k in ("checkpoint_every",) if k in given}
+    return make_config(env=env, constraint=constraint, timesteps=args.timesteps, **given, **extra)
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    from .storage import check_out_dir_for_training
+    from .train import train
+
+    check_out_dir_for_training(args.out, resume=args.resume)
+    config = resolve_config(args)
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    s = train(config, args.out, resume=args.resume, progress_bar=not args.no_progress, verbose=args.verbose, log=log)
+    rate = s["steps_per_s_this_run"]
+    ret = s["mean_return_last100"]
+    print(f"trained {s['timesteps_this_run']} steps (total {s['timesteps_total']}) in {s['wall_s_this_run']:.1f} s"
+          + (f" ({rate:.0f} steps/s)" if rate else "")
+          + (f"; mean episode return (last 100): {ret:.1f}" if ret is not None else ""))
+    print(f"constraint violations during training (steps with cost > 0, all envs): {s['violations_this_run']} "
+          f"this run, {s['violations_total']} in total; filter: {config.safety}")
+    print(f"saved model.zip, config.json, vecnormalize.pkl, train_summary.json and TensorBoard logs in {args.out}")
+    return 0

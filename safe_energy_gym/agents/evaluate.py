@@ -1,0 +1,222 @@
+"""Evaluate a saved agent over a grid of fixed masses, with each safety filter: :func:`evaluate`.
+
+For every filter (``energy``, ``paper``, ``model-based``, ``none``), mass and episode the agent (its saved
+model and observation normalization) runs one full episode from ``reset(seed=seed + episode,
+options={"mass": m})``, so every filter and mass sees the same targets and initial states. A row per
+(filter, mass): mean return, episodes with a violation, violating steps (cost > 0), intervention rate
+(steps where the filter changed the torque), min h. :func:`write_results` writes ``eval.json`` and
+``eval.md``; :mod:`~safe_energy_gym.agents.plots` draws the traces.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidParameterError
+from .config import SAFETY_CHOICES, TrainConfig
+from .envs import make_env
+from .storage import MODEL, check_run_dir, load_config, load_vecnormalize, write_json_atomic, write_text_atomic
+
+DEFAULT_MASSES = (0.1, 0.3, 1.0, 3.0, 10.0)
+DEFAULT_FILTERS = ("energy", "model-based", "none")
+DEFAULT_EPISODES = 5
+DEFAULT_SEED = 10_000
+
+
+@dataclass
+class EpisodeTrace:
+    """One episode's signals per agent step: h_min (constraint value, min over the step's ticks), u_agent and
+    u_applied (N m, shape (T, n)), reward; time in s is ``t = (k + 1) * dt``."""
+
+    filter: str
+    mass: float
+    episode: int
+    dt: float
+    h: np.ndarray
+    u_agent: np.ndarray
+    u_applied: np.ndarray
+    reward: np.ndarray
+
+
+@dataclass
+class Agent:
+    """A loaded run: its config, the SB3 model and the observation normalizer (or None)."""
+
+    config: TrainConfig
+    model: object
+    obs_norm: object = None
+    run_dir: Path = field(default_factory=Path)
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        if self.obs_norm is not None and self.obs_norm.norm_obs:
+            obs = self.obs_norm.normalize_obs(obs).astype(np.float32)
+        action, _ = self.model.predict(obs, deterministic=deterministic)
+        return np.asarray(action, dtype=np.float32)
+
+
+def load_agent(run_dir, device: str = "cpu") -> Agent:
+    """Load ``model.zip``, ``config.json`` and ``vecnormalize.pkl`` from a ``train`` run folder."""
+    from .deps import import_sb3
+
+    run_dir = check_run_dir(run_dir)
+    config = load_config(run_dir)
+    import_sb3(config.torch_threads)
+    from stable_baselines3 import PPO
+
+    model = PPO.load(run_dir / MODEL, device=device)
+    return Agent(config=config, model=model, obs_norm=load_vecnormalize(run_dir), run_dir=run_dir)
+
+
+def run_episode(agent: Agent, env, mass: float, seed: int, deterministic: bool = True, frames: list | None = None):
+    """One episode at ``mass`` (kg); returns (stats dict, per-step arrays). ``frames``: append rgb frames."""
+    obs, info = env.reset(seed=seed, options={"mass": mass})
+    u_scale = np.asarray(env.unwrapped.u_agent, dtype=np.float64)
+    if frames is not None:
+        frames.append(env.render())
+    hs, ua, uap, rs = [], [], [], []
+    viol = interventions = 0
+    success = False
+    done = False
+    while not done:
+        action = agent.act(obs, deterministic)
+        obs, reward, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        hs.append(info["h_min"])
+        rs.append(reward)
+        s = info.get("safety")
+        if s is not None:
+            ua.append(np.asarray(s["u_agent"], dtype=np.float64))
+            uap.append(np.asarray(s["u_applied"], dtype=np.float64))
+            interventions += bool(s["intervened"])
+        else:
+            ua.append(np.clip(action.astype(np.float64), -1, 1) * u_scale)
+            uap.append(np.asarray(info["u_applied"], dtype=np.float64))
+        viol += info["cost"] > 0
+        success = bool(info.get("is_success", False))
+        if frames is not None:
+            frames.append(env.render())
+    steps = len(rs)
+    stats = {"return": float(np.sum(rs)), "steps": steps, "violation_steps": int(viol),
+             "interventions": int(interventions), "h_min": float(np.min(hs)), "success": success}
+    return stats, (np.asarray(hs), np.asarray(ua), np.asarray(uap), np.asarray(rs))
+
+
+def _check_grid(masses, episodes, filters) -> tuple[tuple[float, ...], int, tuple[str, ...]]:
+    masses = tuple(float(m) for m in masses)
+    if not masses or any(not (math.isfinite(m) and m > 0) for m in masses):
+        raise InvalidParameterError(f"--masses: got {list(masses)}; expected one or more finite masses > 0 (kg).")
+    if not isinstance(episodes, int) or episodes < 1:
+        raise InvalidParameterError(f"--episodes: got {episodes!r}; expected an integer >= 1.")
+    filters = tuple(filters)
+    bad = [f for f in filters if f not in SAFETY_CHOICES]
+    if not filters or bad:
+        raise InvalidParameterError(
+            f"--filters: got {list(filters)}; expected one or more of {', '.join(SAFETY_CHOICES)}."
+        )
+    return masses, episodes, filters
+
+
+def evaluate(run_dir, masses=DEFAULT_MASSES, episodes: int = DEFAULT_EPISODES, filters=DEFAULT_FILTERS,
+             seed: int = DEFAULT_SEED, backend: str | None = None, deterministic: bool = True,
+             trace_episodes: int = 3, device: str = "cpu", progress=None, agent: Agent | None = None) -> dict:
+    """Run the agent in ``run_dir`` over ``masses`` x ``episodes`` with each of ``filters``.
+
+    Returns ``{"run_dir", "config", "masses", "episodes", "filters", "seed", "rows", "totals", "traces"}``:
+    ``rows`` one dict per (filter, mass) (see the module docstring), ``totals`` per filter, ``traces`` the
+    :class:`EpisodeTrace` of the first ``trace_episodes`` episodes per (filter, mass) (not JSON).
+    ``progress(row)`` is called after each row.
+    """
+    masses, episodes, filters = _check_grid(masses, episodes, filters)
+    agent = agent or load_agent(run_dir, device=device)
+    cfg = agent.config
+    backend = backend or cfg.backend
+    rows, traces = [], []
+    for flt in filters:
+        env = make_env(cfg.env_id, cfg.constraint, flt, backend, cfg.mass_range, tally=False)
+        dt = env.unwrapped.agent_dt
+        try:
+            for m in masses:
+                eps = []
+                for k in range(episodes):
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")  # a mass outside mass_range is reported in the row
+                        st, (h, ua, uap, r) = run_episode(agent, env, m, seed + k, deterministic)
+                    eps.append(st)
+                    if k < trace_episodes:
+                        traces.append(EpisodeTrace(flt, m, k, dt, h, ua, uap, r))
+                rets = np.array([e["return"] for e in eps])
+                steps = sum(e["steps"] for e in eps)
+                row = {
+                    "filter": flt, "mass": m, "episodes": episodes,
+                    "mean_return": float(rets.mean()), "std_return": float(rets.std()),
+                    "episodes_with_violation": sum(e["violation_steps"] > 0 for e in eps),
+                    "violation_steps": sum(e["violation_steps"] for e in eps),
+                    "intervention_rate": sum(e["interventions"] for e in eps) / steps,
+                    "h_min": min(e["h_min"] for e in eps),
+                    "success_rate": sum(e["success"] for e in eps) / episodes,
+                    "steps": steps,
+                    "in_mass_range": bool(cfg.mass_range[0] <= m <= cfg.mass_range[1]),
+                }
+                rows.append(row)
+                if progress is not None:
+                    progress(row)
+        finally:
+            env.close()
+    totals = {}
+    for flt in filters:
+        rs = [r for r in rows if r["filter"] == flt]
+        totals[flt] = {
+            "mean_return": float(np.mean([r["mean_return"] for r in rs])),
+            "episodes_with_violation": sum(r["episodes_with_violation"] for r in rs),
+            "episodes": sum(r["episodes"] for r in rs),
+            "violation_steps": sum(r["violation_steps"] for r in rs),
+            "intervention_rate": sum(r["intervention_rate"] * r["steps"] for r in rs) / sum(r["steps"] for r in rs),
+            "h_min": min(r["h_min"] for r in rs),
+        }
+    return {"run_dir": str(run_dir), "config": cfg.to_dict(), "masses": list(masses), "episodes": episodes,
+            "filters": list(filters), "seed": seed, "backend": backend, "deterministic": deterministic,
+            "rows": rows, "totals": totals, "traces": traces}
+
+
+HEADER = ("filter", "mass (kg)", "mean return", "episodes with violation", "violation steps",
+          "intervention rate", "min h")
+
+
+def format_row(r: dict) -> list[str]:
+    mass = f"{r['mass']:g}" + ("" if r.get("in_mass_range", True) else " (outside range)")
+    return [r["filter"], mass, f"{r['mean_return']:.1f} ± {r['std_return']:.1f}",
+            f"{r['episodes_with_violation']}/{r['episodes']}", str(r["violation_steps"]),
+            f"{r['intervention_rate']:.3f}", f"{r['h_min']:.3g}"]
+
+
+def format_table(rows) -> str:
+    """A Markdown table of the rows (what ``evaluate`` prints and writes as ``eval.md``)."""
+    cells = [list(HEADER)] + [format_row(r) for r in rows]
+    widths = [max(len(c[i]) for c in cells) for i in range(len(HEADER))]
+    lines = ["| " + " | ".join(c.ljust(w) for c, w in zip(cells[0], widths)) + " |",
+             "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
+    lines += ["| " + " | ".join(c.ljust(w) for c, w in zip(row, widths)) + " |" for row in cells[1:]]
+    return "\n".join(lines)
+
+
+def write_results(result: dict, out) -> list[Path]:
+    """Write ``eval.json`` and ``eval.md`` into ``out``; return their paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = {k: v for k, v in result.items() if k != "traces"}
+    cfg = result["config"]
+    md = (f"# Evaluation of {result['run_dir']}\n\n"
+          f"Env {cfg['env_id']} ({cfg['constraint']} constraint), trained with safety filter `{cfg['safety']}`; "
+          f"{result['episodes']} episodes per mass, seeds {result['seed']}..{result['seed'] + result['episodes'] - 1}, "
+          f"{'deterministic' if result['deterministic'] else 'stochastic'} actions, backend {result['backend']}. "
+          "Violation steps: agent steps (1/50 s) with h <= 0 at any actuator tick; min h: the lowest constraint "
+          "value seen (h <= 0 is outside the limit).\n\n" + format_table(result["rows"]) + "\n")
+    paths = [out / "eval.json", out / "eval.md"]
+    write_json_atomic(paths[0], data)
+    write_text_atomic(paths[1], md)
+    return paths

@@ -1,0 +1,191 @@
+"""Train SB3 PPO with the safety filter: :func:`train` (what ``safe-energy-gym train`` runs).
+
+Everything a run writes goes into one folder (see :mod:`~safe_energy_gym.agents.storage`); ``resume=True``
+loads the model and the VecNormalize statistics from it, continues the step count and appends to the
+TensorBoard run and the Monitor CSVs. Every constraint violation during training (a step with
+``info["cost"] > 0`` in any env) is counted; the total is in the returned summary and ``train_summary.json``.
+stable-baselines3 and torch are imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+import warnings
+from pathlib import Path
+
+from .. import __version__
+from .callbacks import SafetyTally, make_callbacks
+from .config import TrainConfig
+from .deps import import_sb3
+from .envs import EPISODE_INFO_KEYS, check_buildable, make_env_from_config
+from .storage import (
+    MODEL,
+    MONITOR_DIR,
+    SUMMARY,
+    TB_DIR,
+    VECNORMALIZE,
+    RunDirError,
+    check_out_dir_for_training,
+    load_summary,
+    load_vecnormalize,
+    save_config,
+    save_model,
+    save_vecnormalize,
+    write_json_atomic,
+)
+
+
+def make_vec_env(config: TrainConfig, monitor_dir: Path | None = None, append_monitor: bool = False):
+    """A ``DummyVecEnv`` of ``config.n_envs`` filtered envs, each in an SB3 ``Monitor`` recording the cost."""
+    import_sb3(config.torch_threads)
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    if monitor_dir is not None:
+        Path(monitor_dir).mkdir(parents=True, exist_ok=True)
+
+    def factory(rank: int):
+        def init():
+            env = make_env_from_config(config)
+            filename = None if monitor_dir is None else str(Path(monitor_dir) / str(rank))
+            return Monitor(env, filename=filename, info_keywords=EPISODE_INFO_KEYS,
+                           override_existing=not append_monitor)
+
+        return init
+
+    return DummyVecEnv([factory(i) for i in range(config.n_envs)])
+
+
+def normalize(vec, config: TrainConfig, stats=None):
+    """Wrap ``vec`` in VecNormalize per ``config`` (or re-attach the saved ``stats``); no-op if disabled."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not (config.normalize_obs or config.normalize_reward):
+        return vec
+    if stats is not None:
+        stats.set_venv(vec)
+        stats.training = True
+        stats.norm_reward = config.normalize_reward
+        return stats
+    return VecNormalize(vec, norm_obs=config.normalize_obs, norm_reward=config.normalize_reward,
+                        clip_obs=config.clip_obs, gamma=config.ppo.gamma)
+
+
+def build_ppo(config: TrainConfig, env, tensorboard_log: str | None = None, verbose: int = 0):
+    """SB3 ``PPO("MlpPolicy", env, ...)`` with the hyperparameters of ``config.ppo``."""
+    import_sb3(config.torch_threads)
+    import torch
+    from stable_baselines3 import PPO
+
+    p = config.ppo
+    activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
+    policy_kwargs = {
+        "net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)},
+        "activation_fn": activation,
+        "log_std_init": p.log_std_init,
+    }
+    return PPO(
+        "MlpPolicy", env, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+        n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
+        ent_coef=p.ent_coef, vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, use_sde=p.use_sde,
+        sde_sample_freq=p.sde_sample_freq, policy_kwargs=policy_kwargs, tensorboard_log=tensorboard_log,
+        seed=config.seed, device=config.device, verbose=verbose,
+    )
+
+
+def _tensorboard_available() -> bool:
+    return importlib.util.find_spec("tensorboard") is not None
+
+
+def _progress_bar_ok(requested: bool) -> bool:
+    from .deps import has_progress_bar_deps
+
+    if requested and not has_progress_bar_deps():
+        warnings.warn('the progress bar needs tqdm and rich (pip install "safe-energy-gym[train]"); '
+                      "training without it.", stacklevel=3)
+        return False
+    return requested
+
+
+def _episode_stats(model) -> dict:
+    eps = list(model.ep_info_buffer or [])
+    if not eps:
+        return {"mean_return_last100": None, "mean_episode_cost_last100": None}
+    return {
+        "mean_return_last100": sum(e["r"] for e in eps) / len(eps),
+        "mean_episode_cost_last100": sum(e.get("episode_cost", 0.0) for e in eps) / len(eps),
+    }
+
+
+def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = True, verbose: int = 0,
+          log=None) -> dict:
+    """Train (or, with ``resume``, continue) PPO per ``config``; write the run into ``out``; return the summary.
+
+    ``config.timesteps`` env steps are added to the model's count (so a resumed run continues it).
+    ``log(msg)`` (optional) receives one-line progress notes. The summary (also ``train_summary.json``):
+    ``timesteps_total``, ``timesteps_this_run``, ``violations_total`` / ``violations_this_run`` (steps with
+    cost > 0, all envs), ``safety`` (the :class:`SafetyTally` totals), timing and episode statistics.
+    """
+    out = check_out_dir_for_training(out, resume)
+    check_buildable(config)  # fails on an unsupported env/filter combination before anything is written
+    import_sb3(config.torch_threads)
+    from stable_baselines3 import PPO
+
+    previous = load_summary(out) if resume else {}
+    out.mkdir(parents=True, exist_ok=True)
+    tb = str(out / TB_DIR) if _tensorboard_available() else None
+    if tb is None:
+        warnings.warn('TensorBoard is not installed: no logs (pip install "safe-energy-gym[train]").', stacklevel=2)
+    vec = make_vec_env(config, monitor_dir=out / MONITOR_DIR, append_monitor=resume)
+    stats = load_vecnormalize(out) if resume else None
+    if resume and stats is None and (config.normalize_obs or config.normalize_reward):
+        vec.close()
+        raise RunDirError(f"--resume: {out} holds no {VECNORMALIZE} (the run's normalization statistics); "
+                          "resume from a complete run folder, or drop --resume and choose another --out.")
+    env = normalize(vec, config, stats)
+    if resume:
+        model = PPO.load(out / MODEL, env=env, device=config.device, tensorboard_log=tb, verbose=verbose)
+        model.set_random_seed(config.seed + model.num_timesteps)
+    else:
+        model = build_ppo(config, env, tensorboard_log=tb, verbose=verbose)
+    start_steps = int(model.num_timesteps)
+    tally = SafetyTally(previous.get("safety"))
+    runs = int(previous.get("runs", 0)) + 1
+    t0 = time.perf_counter()
+
+    def summary(finished: bool) -> dict:
+        wall = time.perf_counter() - t0
+        steps = int(model.num_timesteps) - start_steps
+        s = tally.summary()
+        return {
+            "library_version": __version__, "env_id": config.env_id, "constraint": config.constraint,
+            "safety_filter": config.safety, "backend": config.backend, "finished": finished, "runs": runs,
+            "timesteps_total": int(model.num_timesteps), "timesteps_this_run": steps,
+            "violations_total": s["violations"], "violations_this_run": s["this_run"]["violations"],
+            "wall_s_this_run": wall, "steps_per_s_this_run": steps / wall if wall > 0 else None,
+            **_episode_stats(model), "safety": s,
+        }
+
+    def checkpoint(finished: bool = False) -> dict:
+        s = summary(finished)
+        if env is not vec:
+            save_vecnormalize(out, env)
+        save_model(out, model)
+        write_json_atomic(out / SUMMARY, s)
+        save_config(out, config)
+        return s
+
+    callbacks = make_callbacks(tally, checkpoint, config.checkpoint_every)
+    if log:
+        log(f"training {config.env_id} ({config.constraint}), safety filter: {config.safety}, "
+            f"{config.timesteps} steps from step {start_steps} -> {out}")
+    try:
+        model.learn(total_timesteps=config.timesteps, callback=callbacks, tb_log_name="PPO",
+                    reset_num_timesteps=not resume, progress_bar=_progress_bar_ok(progress_bar))
+    except KeyboardInterrupt:
+        checkpoint(finished=False)
+        raise
+    finally:
+        env.close()
+    return checkpoint(finished=True)

@@ -1,0 +1,175 @@
+"""``bench filter``: cost of one safety-filter call / one MFQP solve, closed form vs OSQP, and a batched variant.
+
+Every figure is the median over repeats (``timeit``) of the mean time per call over a fixed set of random
+states inside the safe set (masses play no role: the filter never sees them). Units: microseconds per call
+(per problem for the batched variant).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import timeit
+
+import numpy as np
+
+from ..cbf import (
+    ModelBasedFilter,
+    OSQPProjector,
+    PaperFilter,
+    PositionLimits,
+    SafetySpec,
+    clf_row,
+    composed_h,
+    position_rows,
+    position_rows_batch,
+    project_position_batch,
+    solve_mfqp,
+)
+from ..models import Pendulum, TwoLinkArm, arm_bounds, pendulum_bounds
+
+PEND_LIMITS = PositionLimits((-math.pi / 2,), (math.pi / 2,))
+ARM_BOX = PositionLimits((-0.4, 0.8), (0.4, 1.6))
+
+
+def _specs():
+    pend = SafetySpec(Pendulum(), PEND_LIMITS, u_max=(200.0,), nominal_masses=(1.0,))
+    arm = SafetySpec(TwoLinkArm(), ARM_BOX, u_max=(1000.0, 1000.0), nominal_masses=(1.0, 1.0))
+    return {"pendulum": pend, "arm": arm}
+
+
+def _states(rng, spec, N):
+    """N states strictly inside the position limits, speeds log-uniform in [1e-2, 5] rad/s."""
+    model = spec.model
+    out = []
+    while len(out) < N:
+        if model.n == 1:
+            q = rng.uniform(-1.5, 1.5, 1)
+        else:
+            q = np.array([rng.uniform(0.3, 2.9), rng.uniform(-1.6, 1.6)])
+            if not all(f > 0 for f in spec.constraint.axis_values(model.task_point(q))):
+                continue
+        d = rng.normal(size=model.n)
+        dq = d / np.linalg.norm(d) * math.exp(rng.uniform(math.log(1e-2), math.log(5.0)))
+        u = rng.uniform(-300, 300, model.n)
+        out.append((q.tolist(), dq.tolist(), u.tolist()))
+    return out
+
+
+def _time_per_call(fn, items, repeats: int) -> float:
+    """Median over ``repeats`` of the mean wall time (us) of fn(*item) over ``items``."""
+
+    def loop():
+        for it in items:
+            fn(*it)
+
+    loop()  # warm-up (OSQP factorisation, caches)
+    times = timeit.repeat(loop, number=1, repeat=repeats)
+    return statistics.median(times) / len(items) * 1e6
+
+
+def _mfqp_tick_factory(spec, bounds, c, p, backend):
+    """One MFQP control step from the state: position rows (24) + PD-CLF row ((52) / task-space (71))."""
+    model = spec.model
+    limits = spec.constraint
+    target = [1.0] if model.n == 1 else [0.2, 1.3]
+    proj = OSQPProjector(model.n, 3, slack_penalty=p) if backend == "osqp" else None
+
+    def tick(q, dq, _u):
+        if model.n == 1:
+            p_pt, J = [q[0]], ((1.0,),)
+            e, de, jinv_t = [q[0] - target[0]], dq, None
+        else:
+            p_arr, J = model.task_point(q), model.task_jacobian(q)
+            p_pt = p_arr.tolist()
+            e = [p_pt[0] - target[0], p_pt[1] - target[1]]
+            de = (J @ np.asarray(dq)).tolist()
+            jinv_t = np.linalg.inv(J).T.tolist()
+            J = J.tolist()
+        h, gq, _ = composed_h(limits, p_pt, J)
+        lfh = sum(g * w for g, w in zip(gq, dq))
+        psi00, k01, k11 = position_rows(h, lfh, sum(w * w for w in dq), bounds, c)
+        psi0, psi1 = clf_row(e, de, 100.0, 20.0, 0.5, jinv_t=jinv_t)
+        if proj is None:
+            return solve_mfqp(psi0, psi1, dq, min(-psi00 / k01, -psi00 / k11), p)
+        A = [list(psi1) + [-1.0], [k01 * w for w in dq] + [0.0], [k11 * w for w in dq] + [0.0]]
+        return proj.solve(A, [-psi0, -psi00, -psi00], [0.0] * model.n)
+
+    return tick, proj
+
+
+def _batch_record(name, spec, bounds, c, rng, repeats):
+    """Vectorised rows (24) + projection for N = 1024 states at once (numpy), per problem."""
+    N = 1024
+    items = _states(rng, spec, N)
+    q = np.array([it[0] for it in items])
+    dq = np.array([it[1] for it in items])
+    ur = np.array([it[2] for it in items])
+    model = spec.model
+    lo, hi = np.array(spec.constraint.lower), np.array(spec.constraint.upper)
+
+    def run_batch():
+        if model.n == 1:
+            p = q
+            J = np.ones((N, 1, 1))
+        else:
+            q1, q2 = q[:, 0], q[:, 1]
+            a = q1 - q2
+            ca, sa, c2, s2 = np.cos(a), np.sin(a), np.cos(q2), np.sin(q2)
+            p = np.column_stack([s2 + sa, c2 - ca]) * model.length
+            J = np.stack([np.column_stack([ca, c2 - ca]), np.column_stack([sa, -s2 - sa])], axis=1) * model.length
+        hs = (hi - p) * (p - lo)
+        dh = hi + lo - 2 * p
+        h = np.prod(hs, axis=1)
+        gp = dh if model.n == 1 else np.column_stack([dh[:, 0] * hs[:, 1], dh[:, 1] * hs[:, 0]])
+        gq = np.einsum("nij,ni->nj", J, gp)
+        lfh = np.einsum("ij,ij->i", gq, dq)
+        psi00, k01, k11 = position_rows_batch(h, lfh, np.einsum("ij,ij->i", dq, dq), bounds, c)
+        return project_position_batch(psi00, k01, k11, dq, ur)
+
+    run_batch()
+    t = statistics.median(timeit.repeat(run_batch, number=1, repeat=max(repeats, 5))) / N * 1e6
+    return {"name": name, "value": t, "unit": "us/call",
+            "context": f"numpy-vectorised rows (24) + projection, N = {N} states per batch, per problem"}
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Records {"name", "value", "unit", "context"} (unit "us/call")."""
+    rng = np.random.default_rng(0)
+    n_states = 100 if quick else 400
+    repeats = 3 if quick else 7
+    records: list[dict] = []
+    specs = _specs()
+    bounds = {"pendulum": pendulum_bounds((0.1, 10.0)), "arm": arm_bounds((0.1, 10.0))}
+    c = {"pendulum": 100.0, "arm": 1e4}
+    for robot, spec in specs.items():
+        items = _states(rng, spec, n_states)
+        for backend in ("closed-form", "osqp"):
+            f = PaperFilter(spec, backend=backend)
+            t = _time_per_call(f.filter_tick, items, repeats)
+            records.append({
+                "name": f"filter.paper.{robot}.position.{backend}", "value": t, "unit": "us/call",
+                "context": f"PaperFilter.filter_tick: rows (22)-(23) with derived bounds, projection of a random "
+                           f"u_ref; {n_states} states, median of {repeats}; fallbacks={f.total_fallbacks}",
+            })
+            tick, proj = _mfqp_tick_factory(spec, bounds[robot], c[robot], 1000.0, backend)
+            t = _time_per_call(tick, items, repeats)
+            fb = "" if proj is None else f"; OSQP fallbacks={proj.fallbacks}/{proj.solves}"
+            records.append({
+                "name": f"mfqp.{robot}.position.{backend}", "value": t, "unit": "us/call",
+                "context": f"MFQP (53)-(55), p = 1000: rows (24) + PD-CLF ({'52' if robot == 'pendulum' else '71'}) "
+                           f"from the state, then the solve; {n_states} states, median of {repeats}{fb}",
+            })
+            fb_ = ModelBasedFilter(spec, backend=backend)
+            t = _time_per_call(fb_.filter_tick, items, repeats)
+            records.append({
+                "name": f"filter.model-based.{robot}.position.{backend}", "value": t, "unit": "us/call",
+                "context": f"ModelBasedFilter.filter_tick: nominal-mass HOCBF per face + torque box; "
+                           f"{n_states} states, median of {repeats}",
+            })
+        records.append(_batch_record(f"filter.paper.{robot}.position.batch-numpy", spec, bounds[robot], c[robot],
+                                     rng, repeats))
+    return records
+
+
+__all__ = ["run"]
