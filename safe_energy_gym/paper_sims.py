@@ -3,7 +3,7 @@
 Every run is one robot, one constraint, one controller, one true mass and one kind of feedback:
 
 - ``feedback = 0``: **continuous** feedback, the setting of the paper's guarantee (Theorems 1-3): the
-  controller is re-evaluated inside an adaptive stiff ODE solver (scipy ``Radau`` by default, tight
+  controller is re-evaluated inside an adaptive stiff ODE solver (scipy ``LSODA`` by default, ``Radau``/``BDF`` selectable, tight
   rtol/atol, a ``max_step``); the run stops at the first h <= 0 (located on the dense output).
 - ``feedback = f > 0``: **sampled** feedback at f Hz: the controller is evaluated once per period and
   its torque held (zero-order hold); the plant is integrated with RK4 at ``phys_dt`` (or the period if
@@ -100,7 +100,7 @@ class Setup:
     arm_vel_targets: tuple[tuple[float, float], ...] = ((0.3, 1.2), (-0.3, 1.2))
     arm_vel_duration: float = 2.0  # per target
     # -- numerics (chosen) --
-    ode_method: str = "Radau"
+    ode_method: str = "LSODA"
     ode_rtol: float = 1e-8
     ode_atol: float = 1e-10
     ode_max_step: float = 1e-3
@@ -171,7 +171,7 @@ class Setup:
 
 def quick_setup() -> Setup:
     """``--quick``: one mass (1 kg), shortened durations (a smoke test, not the paper's figures)."""
-    return Setup(masses=(1.0,), pend_duration=0.5, arm_pos_duration=0.25, arm_vel_duration=0.3,
+    return Setup(masses=(1.0,), pend_duration=1.0, arm_pos_duration=0.1, arm_vel_duration=0.15,
                  wall_cap_s=20.0, quick=True)
 
 
@@ -341,7 +341,7 @@ def _arm_system(run: RunSpec, setup: Setup) -> _System:
         return model.acceleration_scalar(x[0], x[1], x[2], x[3], u[0], u[1], m1, m2)
 
     def h(x):
-        p, J, dp = _arm_kin(lv, x[0], x[1], x[2], x[3])
+        p, _J, dp = _arm_kin(lv, x[0], x[1], x[2], x[3])
         if position:
             h1, h2 = box.axis_values(p)
             prod = h1 * h2
@@ -454,8 +454,7 @@ def simulate_zoh(sys: _System, rate: float, setup: Setup) -> tuple[_Trace, dict]
     info = {"status": "ok", "t_violation": None, "violation": False}
     t = 0.0
     start = time.perf_counter()
-    hv0, hev0 = sys.h(x)
-    if hev0 <= 0.0:
+    if sys.h(x)[1] <= 0.0:
         info.update(status="started outside", violation=True, t_violation=0.0)
         return tr, info
     for t0, t1, target in sys.segments:
@@ -467,7 +466,7 @@ def simulate_zoh(sys: _System, rate: float, setup: Setup) -> tuple[_Trace, dict]
             except _Outside:
                 info["status"] = "outside (barrier undefined)"
                 return tr, info
-            h_min_hold, h_ev_min = sys.h(x)
+            h_min_hold = sys.h(x)[0]
             tr.t.append(t)
             tr.x.append(x)
             tr.u.append(u)
@@ -539,7 +538,7 @@ def simulate_continuous(sys: _System, setup: Setup) -> tuple[_Trace, dict]:
     for t0, t1, target in sys.segments:
         last_u = [None]
 
-        def rhs(t, y, target=target):
+        def rhs(t, y, target=target, last_u=last_u):
             info["nfev"] += 1
             if info["nfev"] % 256 == 0 and time.perf_counter() - start > setup.wall_cap_s:
                 raise _WallCap
@@ -575,7 +574,7 @@ def simulate_continuous(sys: _System, setup: Setup) -> tuple[_Trace, dict]:
                 dense = solver.dense_output()
                 ta, tb = solver.t_old, solver.t
                 try:
-                    tc = brentq(lambda s: sys.h(tuple(dense(s)))[1], ta, tb, xtol=1e-12)
+                    tc = brentq(lambda s, dense=dense: sys.h(tuple(dense(s)))[1], ta, tb, xtol=1e-12)
                 except ValueError:
                     tc = tb
                 if not info["violation"]:
@@ -597,7 +596,7 @@ def simulate_continuous(sys: _System, setup: Setup) -> tuple[_Trace, dict]:
 # ------------------------------------------------------------------------------------------------ one run
 
 
-def _decimate(t, cols, n_max=1500):
+def _decimate(t, cols, n_max=600):
     """Keep <= ~2 n_max points per trace: per bin the samples at the min and max of the first column."""
     t = np.asarray(t)
     if len(t) <= 2 * n_max:
@@ -645,7 +644,7 @@ def execute(run: RunSpec, setup: Setup) -> dict:
         uncert = getattr(sys.filter, "total_uncertified", None)
         stats = {"uncertified_ticks": uncert}
     u_inf = np.nanmax(np.abs(u), axis=1) if u.size else np.zeros(0)
-    td, (hd, ud, ed) = _decimate(t, [h, u_inf, err])
+    td, (hd, ed) = _decimate(t, [h, err])
     # a second decimation keyed on the torque keeps its spikes visible
     tdu, (udu,) = _decimate(t, [u_inf])
     duration = sys.segments[-1][1]

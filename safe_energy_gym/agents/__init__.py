@@ -13,7 +13,7 @@ from __future__ import annotations
 from .config import PPOParams, TrainConfig, make_config
 from .recipes import RECIPES, Recipe
 
-__all__ = ["PPOParams", "TrainConfig", "make_config", "RECIPES", "Recipe", "train", "evaluate"]
+__all__ = ["RECIPES", "PPOParams", "Recipe", "TrainConfig", "evaluate", "make_config", "train"]
 
 
 def __getattr__(name: str):

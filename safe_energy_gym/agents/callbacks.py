@@ -67,8 +67,7 @@ class SafetyTally:
                 self.run[k] += v
         if h_min < self.h_min_roll:
             self.h_min_roll = h_min
-            if h_min < self.h_min_run:
-                self.h_min_run = h_min
+            self.h_min_run = min(self.h_min_run, h_min)
 
     @property
     def violations(self) -> int:

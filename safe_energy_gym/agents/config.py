@@ -118,7 +118,6 @@ class TrainConfig:
     ppo: PPOParams = field(default_factory=PPOParams)
 
     def __post_init__(self) -> None:
-        resolve_env_id(self.env_id)
         object.__setattr__(self, "env_id", resolve_env_id(self.env_id))
         _choice(self.constraint, CONSTRAINTS, "constraint", "--constraint")
         _choice(self.safety, SAFETY_CHOICES, "safety", "--safety")

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from .config import FORMULATION_OF, SAFETY_CHOICES, TrainConfig
 from ..errors import InvalidParameterError
+from .config import FORMULATION_OF, SAFETY_CHOICES, TrainConfig
 
 #: keys that :class:`EpisodeCostWrapper` adds to the last step's info of every episode.
 EPISODE_INFO_KEYS = ("episode_cost", "episode_violation_ticks", "episode_interventions")

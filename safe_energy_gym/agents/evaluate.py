@@ -20,7 +20,14 @@ import numpy as np
 from ..errors import InvalidParameterError
 from .config import SAFETY_CHOICES, TrainConfig
 from .envs import make_env
-from .storage import MODEL, check_run_dir, load_config, load_vecnormalize, write_json_atomic, write_text_atomic
+from .storage import (
+    MODEL,
+    check_run_dir,
+    load_config,
+    load_vecnormalize,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 DEFAULT_MASSES = (0.1, 0.3, 1.0, 3.0, 10.0)
 DEFAULT_FILTERS = ("energy", "model-based", "none")

@@ -22,8 +22,9 @@ def _grid(plt, nrows: int, ncols: int, w: float = 3.0, h: float = 2.2):
 
 
 def _save(fig, path: Path) -> Path:
-    from .storage import write_bytes_atomic
     import io
+
+    from .storage import write_bytes_atomic
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)

@@ -76,9 +76,14 @@ def check_out_dir_for_training(out: Path, resume: bool) -> Path:
                 "`safe-energy-gym train` run, or drop --resume to start a new run."
             )
     elif out.is_dir() and any(out.iterdir()):
+        if (out / MODEL).is_file():
+            raise RunDirError(
+                f"--out: {out} already exists and is not empty; pass --resume to continue the run in it, "
+                "or choose another --out."
+            )
         raise RunDirError(
-            f"--out: {out} already exists and is not empty; pass --resume to continue the run in it, "
-            "or choose another --out."
+            f"--out: {out} already exists, is not empty and holds no {MODEL} to resume (a run stopped before "
+            "its first checkpoint?); choose another --out, or empty that folder."
         )
     return out
 

@@ -130,8 +130,13 @@ def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = T
     out = check_out_dir_for_training(out, resume)
     check_buildable(config)  # fails on an unsupported env/filter combination before anything is written
     import_sb3(config.torch_threads)
+    import torch
     from stable_baselines3 import PPO
 
+    if config.device == "cuda" and not torch.cuda.is_available():
+        from ..errors import InvalidParameterError
+
+        raise InvalidParameterError("--device cuda: torch sees no CUDA device here; pass --device cpu (or auto).")
     previous = load_summary(out) if resume else {}
     out.mkdir(parents=True, exist_ok=True)
     tb = str(out / TB_DIR) if _tensorboard_available() else None
@@ -181,8 +186,10 @@ def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = T
         log(f"training {config.env_id} ({config.constraint}), safety filter: {config.safety}, "
             f"{config.timesteps} steps from step {start_steps} -> {out}")
     try:
-        model.learn(total_timesteps=config.timesteps, callback=callbacks, tb_log_name="PPO",
-                    reset_num_timesteps=not resume, progress_bar=_progress_bar_ok(progress_bar))
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="rich is experimental")  # tqdm.rich, used by SB3's bar
+            model.learn(total_timesteps=config.timesteps, callback=callbacks, tb_log_name="PPO",
+                        reset_num_timesteps=not resume, progress_bar=_progress_bar_ok(progress_bar))
     except KeyboardInterrupt:
         checkpoint(finished=False)
         raise

@@ -19,6 +19,7 @@ from ..cbf import (
     PaperFilter,
     PositionLimits,
     SafetySpec,
+    SampledDataFilter,
     clf_row,
     composed_h,
     position_rows,
@@ -87,12 +88,12 @@ def _mfqp_tick_factory(spec, bounds, c, p, backend):
             jinv_t = np.linalg.inv(J).T.tolist()
             J = J.tolist()
         h, gq, _ = composed_h(limits, p_pt, J)
-        lfh = sum(g * w for g, w in zip(gq, dq))
+        lfh = sum(g * w for g, w in zip(gq, dq, strict=False))
         psi00, k01, k11 = position_rows(h, lfh, sum(w * w for w in dq), bounds, c)
         psi0, psi1 = clf_row(e, de, 100.0, 20.0, 0.5, jinv_t=jinv_t)
         if proj is None:
             return solve_mfqp(psi0, psi1, dq, min(-psi00 / k01, -psi00 / k11), p)
-        A = [list(psi1) + [-1.0], [k01 * w for w in dq] + [0.0], [k11 * w for w in dq] + [0.0]]
+        A = [[*list(psi1), -1.0], [k01 * w for w in dq] + [0.0], [k11 * w for w in dq] + [0.0]]
         return proj.solve(A, [-psi0, -psi00, -psi00], [0.0] * model.n)
 
     return tick, proj
@@ -169,7 +170,76 @@ def run(quick: bool = False) -> list[dict]:
             })
         records.append(_batch_record(f"filter.paper.{robot}.position.batch-numpy", spec, bounds[robot], c[robot],
                                      rng, repeats))
+        for backend in ("closed-form", "osqp"):
+            f = SampledDataFilter(spec, backend=backend, identify=False)
+            t = _time_per_call(f.filter_tick, items, repeats)
+            records.append({
+                "name": f"filter.sampled.{robot}.position.{backend}", "value": t, "unit": "us/call",
+                "context": f"SampledDataFilter.filter_tick (the default), mass set = the whole declared range "
+                           f"(no identification), random states and u_ref; {n_states} states, median of {repeats}; "
+                           f"target <= {'3' if robot == 'pendulum' else '10'} us (closed form)",
+            })
+    records += _sampled_in_episode_records(quick, repeats)
     return records
+
+
+def _sampled_in_episode_records(quick: bool, repeats: int) -> list[dict]:
+    """The default filter timed on the inputs it sees in real adversarial episodes (identification on)."""
+    import gymnasium as gym
+
+    from .episodes import ENV_IDS
+    from .policies import make_policy
+
+    class _Recorder:
+        def __init__(self, inner):
+            self.inner, self.items = inner, []
+
+        def reset(self):
+            self.inner.reset()
+
+        def filter_tick(self, q, dq, u_ref):
+            self.items.append((list(q), list(dq), tuple(u_ref)))
+            return self.inner.filter_tick(q, dq, u_ref)
+
+    out = []
+    steps = 10 if quick else 50
+    for env_id in ENV_IDS:
+        name = env_id.split("/")[-1]
+        for constraint in ("position", "velocity"):
+            env = gym.make(env_id, constraint=constraint)
+            spec = env.unwrapped.safety_spec
+            rec = _Recorder(SampledDataFilter(spec))
+            env.unwrapped.set_torque_filter(rec)
+            episodes = []
+            for i, (mass, pol_name) in enumerate([(0.1, "outward"), (1.0, "bang-bang"), (10.0, "uniform")]):
+                rec.items = []
+                pol = make_policy(pol_name)
+                pol.reset(np.random.default_rng(i))
+                env.reset(seed=i, options={"mass": mass})
+                for _ in range(steps):
+                    env.step(pol(env.unwrapped))
+                episodes.append(rec.items)
+            env.close()
+            for backend in ("closed-form", "osqp"):
+                f = SampledDataFilter(spec, backend=backend)
+                n = sum(len(e) for e in episodes)
+
+                def replay(f=f, episodes=episodes):
+                    for items in episodes:
+                        f.reset()
+                        for it in items:
+                            f.filter_tick(*it)
+
+                replay()
+                t = statistics.median(timeit.repeat(replay, number=1, repeat=repeats)) / n * 1e6
+                out.append({
+                    "name": f"filter.sampled.{name}.{constraint}.in-episode.{backend}", "value": t,
+                    "unit": "us/call",
+                    "context": f"the default filter replayed on the {n} ticks of adversarial episodes (outward at 0.1 kg, "
+                               f"bang-bang at 1 kg, uniform at 10 kg; {steps} steps each), identification on; "
+                               f"median of {repeats}; fallbacks={f.total_fallbacks}",
+                })
+    return out
 
 
 __all__ = ["run"]

@@ -39,6 +39,7 @@ from .position import (
     project_position_batch,
 )
 from .qp import QPSolution, max_row_violation, project_halfspace, solve_qp
+from .sampled import SampledDataFilter
 from .spec import SafetySpec
 from .velocity import (
     arm_velocity_halfspace,
@@ -57,9 +58,7 @@ from .velocity import (
     velocity_s_max,
 )
 
-# ---- formulation registry -------------------------------------------------------------------------
-from .sampled import SampledDataFilter  # noqa: E402  (the default formulation)
-
+# ---- formulation registry ("sampled" first: the default formulation) -------------------------------
 FORMULATIONS: dict[str, type[SafetyFilter]] = {
     "sampled": SampledDataFilter,
     "paper": PaperFilter,
@@ -82,14 +81,56 @@ def make_filter(formulation: str, spec: SafetySpec, backend: str = "closed-form"
 
 
 __all__ = [
-    "FilterStats", "SafetyFilter", "SafetySpec", "PositionLimits", "VelocityLimit", "PaperFilter",
-    "ModelBasedFilter", "FORMULATIONS", "make_filter", "default_bounds", "PAPER_C", "OSQPProjector",
-    "QPSolution", "solve_qp", "project_halfspace", "max_row_violation", "MFQPSolution", "solve_mfqp",
-    "mfqp_case_a", "mfqp_case_c", "mfqp_matrices", "clf_alpha", "clf_row", "pd_clf_value", "PositionRows",
-    "alpha3", "composed_h", "compute_position_rows", "filter_position", "position_barrier",
-    "position_barrier_dot", "position_min_norm_law", "position_rows", "position_rows_batch", "position_s_max",
-    "project_position", "project_position_batch", "arm_velocity_halfspace", "compute_arm_velocity_halfspace",
-    "pendulum_position_law_paper", "pendulum_velocity_barrier_paper", "pendulum_velocity_law_paper",
-    "pendulum_velocity_torque_max", "schur_complement", "task_inertia", "vc_min_norm_law", "velocity_barrier",
-    "velocity_barrier_dot", "velocity_barrier_dot_reduced", "velocity_rows", "velocity_s_max",
+    "FORMULATIONS",
+    "PAPER_C",
+    "FilterStats",
+    "MFQPSolution",
+    "ModelBasedFilter",
+    "OSQPProjector",
+    "PaperFilter",
+    "PositionLimits",
+    "PositionRows",
+    "QPSolution",
+    "SafetyFilter",
+    "SafetySpec",
+    "SampledDataFilter",
+    "VelocityLimit",
+    "alpha3",
+    "arm_velocity_halfspace",
+    "clf_alpha",
+    "clf_row",
+    "composed_h",
+    "compute_arm_velocity_halfspace",
+    "compute_position_rows",
+    "default_bounds",
+    "filter_position",
+    "make_filter",
+    "max_row_violation",
+    "mfqp_case_a",
+    "mfqp_case_c",
+    "mfqp_matrices",
+    "pd_clf_value",
+    "pendulum_position_law_paper",
+    "pendulum_velocity_barrier_paper",
+    "pendulum_velocity_law_paper",
+    "pendulum_velocity_torque_max",
+    "position_barrier",
+    "position_barrier_dot",
+    "position_min_norm_law",
+    "position_rows",
+    "position_rows_batch",
+    "position_s_max",
+    "project_halfspace",
+    "project_position",
+    "project_position_batch",
+    "schur_complement",
+    "solve_mfqp",
+    "solve_qp",
+    "task_inertia",
+    "vc_min_norm_law",
+    "velocity_barrier",
+    "velocity_barrier_dot",
+    "velocity_barrier_dot_reduced",
+    "velocity_rows",
+    "velocity_s_max",
 ]

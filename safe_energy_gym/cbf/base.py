@@ -54,10 +54,11 @@ class SafetyFilter(ABC):
         self.backend = backend
         self.n = spec.n
         self.stats = FilterStats()
+        self._last = ((), ())  # (u_ref, u) of the last tick, copied into the stats by pop_stats
         self.total_fallbacks = 0
         self.total_uncertified = 0
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027  (optional hook: a no-op by default)
         """Forget the episode's history (called by the env at every reset)."""
 
     @abstractmethod
@@ -80,7 +81,7 @@ class SafetyFilter(ABC):
         st.ticks += 1
         peak = 0.0
         changed = False
-        for a, b in zip(u_ref, u):
+        for a, b in zip(u_ref, u, strict=False):
             if abs(a - b) > 1e-6 * (1.0 + abs(a)):
                 changed = True
             if abs(b) > peak:
@@ -95,11 +96,12 @@ class SafetyFilter(ABC):
             self.total_fallbacks += 1
         if peak > st.peak_torque:
             st.peak_torque = peak
-        st.last_u = u
-        st.last_ref = u_ref
+        self._last = (u_ref, u)
 
     def pop_stats(self) -> FilterStats:
         """Return the counters since the last call and start new ones."""
         st = self.stats
+        if st.ticks:
+            st.last_ref, st.last_u = tuple(self._last[0]), tuple(self._last[1])
         self.stats = FilterStats()
         return st

@@ -54,8 +54,8 @@ class ModelBasedFilter(SafetyFilter):
         basis = model.inertia_basis(q)
         bias = model.bias_basis(q, dq)
         n = self.n
-        D = [[sum(m * float(A[i][j]) for m, A in zip(self.nominal, basis)) for j in range(n)] for i in range(n)]
-        nh = [sum(m * float(b[i]) for m, b in zip(self.nominal, bias)) for i in range(n)]
+        D = [[sum(m * float(A[i][j]) for m, A in zip(self.nominal, basis, strict=False)) for j in range(n)] for i in range(n)]
+        nh = [sum(m * float(b[i]) for m, b in zip(self.nominal, bias, strict=False)) for i in range(n)]
         if n == 1:
             return [[1.0 / D[0][0]]], nh
         if n == 2:
@@ -126,7 +126,7 @@ class ModelBasedFilter(SafetyFilter):
         u = tuple(sol.x)
         certified = sol.feasible and all(h >= 0.0 for h in hs)
         if certified:
-            certified = all(abs(ui) <= um * (1 + 1e-9) for ui, um in zip(u, self.u_max))
+            certified = all(abs(ui) <= um * (1 + 1e-9) for ui, um in zip(u, self.u_max, strict=False))
         self._record(u_ref, u, certified, fb)
         return u
 

@@ -48,7 +48,7 @@ def clf_row(e, de, Kp, Kd, k0: float, jinv_t=None) -> tuple[float, tuple[float, 
     a = clf_alpha(e, k0)
     v = [a * float(e[i]) + float(de[i]) for i in range(n)]
     pd = [_gain(Kp, i) * float(e[i]) + _gain(Kd, i) * float(de[i]) for i in range(n)]
-    psi0 = sum(vi * pi for vi, pi in zip(v, pd))
+    psi0 = sum(vi * pi for vi, pi in zip(v, pd, strict=False))
     if jinv_t is None:
         return psi0, tuple(v)
     # v^T J^-T: component j = sum_i v_i (J^-T)_{ij}
@@ -87,36 +87,36 @@ def solve_mfqp(psi0_clf: float, psi1_clf, a, s_max: float, p: float, u_ref=None)
     # z = (u, d), d = sqrt(p) delta; CLF normal (c1, -1/sqrt(p)), beta -psi0; CBF normal (a, 0), beta s_max
     cc = sum(v * v for v in c1) + ip
     aa = 1.0 if na > 0.0 and any(av) else 0.0
-    g_c = psi0_clf + sum(x * y for x, y in zip(c1, ur))  # CLF row value at z_ref (delta = 0)
-    g_b = sum(x * y for x, y in zip(av, ur)) - s_max
+    g_c = psi0_clf + sum(x * y for x, y in zip(c1, ur, strict=False))  # CLF row value at z_ref (delta = 0)
+    g_b = sum(x * y for x, y in zip(av, ur, strict=False)) - s_max
     tol = 1e-12
     if g_c <= tol * (1.0 + abs(psi0_clf)) and (aa == 0.0 or g_b <= tol * (1.0 + abs(s_max))):
         return MFQPSolution(tuple(ur), 0.0, "none")
     # (a) CLF active, eq. (56) generalised to u_ref: lambda = g_c / cc
     if g_c > 0.0:
         lam = g_c / cc
-        u = [ui - lam * ci for ui, ci in zip(ur, c1)]
-        if aa == 0.0 or sum(x * y for x, y in zip(av, u)) <= s_max + 1e-9 * (1.0 + abs(s_max)):
+        u = [ui - lam * ci for ui, ci in zip(ur, c1, strict=False)]
+        if aa == 0.0 or sum(x * y for x, y in zip(av, u, strict=False)) <= s_max + 1e-9 * (1.0 + abs(s_max)):
             return MFQPSolution(tuple(u), lam / p, "clf")
     if aa == 0.0:  # no CBF restriction: only the CLF can be active
         lam = max(g_c, 0.0) / cc
-        return MFQPSolution(tuple(ui - lam * ci for ui, ci in zip(ur, c1)), lam / p, "clf")
+        return MFQPSolution(tuple(ui - lam * ci for ui, ci in zip(ur, c1, strict=False)), lam / p, "clf")
     # (b) CBF active ((28)/(37) generalised): u = u_ref - g_b a, delta = 0
     if g_b > 0.0:
-        u = [ui - g_b * ai for ui, ai in zip(ur, av)]
-        if psi0_clf + sum(x * y for x, y in zip(c1, u)) <= 1e-9 * (1.0 + abs(psi0_clf)):
+        u = [ui - g_b * ai for ui, ai in zip(ur, av, strict=False)]
+        if psi0_clf + sum(x * y for x, y in zip(c1, u, strict=False)) <= 1e-9 * (1.0 + abs(psi0_clf)):
             return MFQPSolution(tuple(u), 0.0, "cbf")
     # (c) both active, eqs. (57)-(58), solved in the null space of a (no cancellation in det(A A^T)):
     # u = u0 + y, u0 = s_max a, y in a^perp; delta = psi0 + psi1.u; min |y - P u_ref|^2 + p delta^2
     def perp(v):
-        t = sum(x * y for x, y in zip(av, v))
-        return [x - t * y for x, y in zip(v, av)]
+        t = sum(x * y for x, y in zip(av, v, strict=False))
+        return [x - t * y for x, y in zip(v, av, strict=False)]
 
     y_ref = perp(ur)
     cvec = perp(c1)
-    c0 = psi0_clf + s_max * sum(x * y for x, y in zip(c1, av))
-    delta = (c0 + sum(x * y for x, y in zip(cvec, y_ref))) / (1.0 + p * sum(v * v for v in cvec))
-    u = [s_max * ai + yi - p * delta * ci for ai, yi, ci in zip(av, y_ref, cvec)]
+    c0 = psi0_clf + s_max * sum(x * y for x, y in zip(c1, av, strict=False))
+    delta = (c0 + sum(x * y for x, y in zip(cvec, y_ref, strict=False))) / (1.0 + p * sum(v * v for v in cvec))
+    u = [s_max * ai + yi - p * delta * ci for ai, yi, ci in zip(av, y_ref, cvec, strict=False)]
     return MFQPSolution(tuple(u), delta, "clf+cbf")
 
 
@@ -153,6 +153,12 @@ def mfqp_matrices(psi0_clf: float, psi1_clf, cbf_rows) -> tuple[list[list[float]
 
 
 __all__ = [
-    "clf_alpha", "pd_clf_value", "clf_row", "MFQPSolution", "solve_mfqp", "mfqp_case_a", "mfqp_case_c",
+    "MFQPSolution",
+    "clf_alpha",
+    "clf_row",
+    "mfqp_case_a",
+    "mfqp_case_c",
     "mfqp_matrices",
+    "pd_clf_value",
+    "solve_mfqp",
 ]

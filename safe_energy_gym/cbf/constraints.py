@@ -33,7 +33,7 @@ class PositionLimits:
             raise InvalidParameterError(
                 f"PositionLimits: got lower={self.lower!r}, upper={self.upper!r}; expected two equal-length tuples."
             )
-        if any(not (math.isfinite(a) and math.isfinite(b) and a < b) for a, b in zip(lo, hi)):
+        if any(not (math.isfinite(a) and math.isfinite(b) and a < b) for a, b in zip(lo, hi, strict=False)):
             raise InvalidParameterError(
                 f"PositionLimits: got lower={lo}, upper={hi}; expected finite lower < upper on every axis."
             )
@@ -46,12 +46,12 @@ class PositionLimits:
 
     def axis_values(self, p) -> tuple[float, ...]:
         """h_i = (upper_i - p_i)(p_i - lower_i) per axis (units of p squared); > 0 strictly inside."""
-        return tuple((hi - float(x)) * (float(x) - lo) for x, lo, hi in zip(p, self.lower, self.upper))
+        return tuple((hi - float(x)) * (float(x) - lo) for x, lo, hi in zip(p, self.lower, self.upper, strict=False))
 
     def face_distances(self, p) -> tuple[float, ...]:
         """Signed distances to each face, ordered (upper_0 - p_0, p_0 - lower_0, upper_1 - p_1, ...)."""
         out = []
-        for x, lo, hi in zip(p, self.lower, self.upper):
+        for x, lo, hi in zip(p, self.lower, self.upper, strict=False):
             out.append(hi - float(x))
             out.append(float(x) - lo)
         return tuple(out)

@@ -158,4 +158,4 @@ class OSQPProjector:
         return _solve(rows, bb, ur, self.u_max, self.sw), True
 
 
-__all__ = ["OSQPProjector", "OSQP_CHECK_TOL"]
+__all__ = ["OSQP_CHECK_TOL", "OSQPProjector"]

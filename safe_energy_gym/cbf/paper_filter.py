@@ -82,7 +82,7 @@ class PaperFilter(SafetyFilter):
                     f"{type(model).__name__} ({len(model.task_point([0.0] * n))})."
                 )
             self._lo, self._hi = cons.lower, cons.upper
-            self._center = tuple(0.5 * (a + b) for a, b in zip(cons.lower, cons.upper))
+            self._center = tuple(0.5 * (a + b) for a, b in zip(cons.lower, cons.upper, strict=False))
             if isinstance(model, Pendulum):
                 self._tick = self._tick_pendulum_position
             elif isinstance(model, TwoLinkArm):
@@ -152,7 +152,7 @@ class PaperFilter(SafetyFilter):
 
     def _finish(self, u_ref, u, certified: bool, fallback: bool = False):
         if certified:
-            for ui, um in zip(u, self.u_max):
+            for ui, um in zip(u, self.u_max, strict=False):
                 if abs(ui) > um:
                     certified = False
                     break
@@ -162,9 +162,9 @@ class PaperFilter(SafetyFilter):
     def _brake(self, u_ref, dq, inward):
         """Least-violating choice for rows with normal dq (minimise dq^T u in the box); at dq = 0 push inward."""
         if any(w != 0.0 for w in dq):
-            u = tuple(-um * _sign(w) for um, w in zip(self.u_max, dq))
+            u = tuple(-um * _sign(w) for um, w in zip(self.u_max, dq, strict=False))
         else:
-            u = tuple(um * _sign(g) for um, g in zip(self.u_max, inward))
+            u = tuple(um * _sign(g) for um, g in zip(self.u_max, inward, strict=False))
         return self._finish(u_ref, u, False)
 
     def _position_from(self, q, dq, u_ref, p, J):
@@ -176,7 +176,7 @@ class PaperFilter(SafetyFilter):
                 return self._brake(u_ref, dq, inward)
         lfh = 0.0
         dq_sq = 0.0
-        for g, w in zip(gq, dq):
+        for g, w in zip(gq, dq, strict=False):
             lfh += g * w
             dq_sq += w * w
         if dq_sq == 0.0:
@@ -251,7 +251,7 @@ class PaperFilter(SafetyFilter):
         h = self.v_d - dp[k]
         det = J[0][0] * J[1][1] - J[0][1] * J[1][0]
         if h <= 0.0:
-            return self._finish(u_ref, tuple(-um * _sign(jk) for um, jk in zip(self.u_max, J[k])), False)
+            return self._finish(u_ref, tuple(-um * _sign(jk) for um, jk in zip(self.u_max, J[k], strict=False)), False)
         if abs(det) < 1e-9:
             return self._finish(u_ref, tuple(u_ref), False)
         a_u, s_max, _ = arm_velocity_halfspace(J, dp, h, Dh, self.bounds, self.c, self.gamma, k)
@@ -259,4 +259,4 @@ class PaperFilter(SafetyFilter):
         return self._finish(u_ref, tuple(u), True, fb)
 
 
-__all__ = ["PaperFilter", "default_bounds", "PAPER_C"]
+__all__ = ["PAPER_C", "PaperFilter", "default_bounds"]

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .._validate import as_vector
+from .._validate import as_vector, check_positive
 from ..errors import OutsideSafeSetError
 from ..models.bounds import InertiaBounds, check_bounds
 from .constraints import PositionLimits
@@ -76,7 +76,7 @@ def position_barrier(h: float, E: float) -> float:
 
 def position_barrier_dot(h: float, lfh: float, E: float, dq, u, G) -> float:
     """B_p_dot of (20) along the dynamics (1): -L_f h/h^2 + qdot^T (u - G)/(1+E)^2 (needs the true E, G)."""
-    s = sum(w * (ui - gi) for w, ui, gi in zip(dq, u, G))
+    s = sum(w * (ui - gi) for w, ui, gi in zip(dq, u, G, strict=False))
     return -lfh / (h * h) + s / ((1.0 + E) ** 2)
 
 
@@ -101,7 +101,7 @@ def project_position(psi00: float, k01: float, k11: float, dq, u_ref) -> tuple[f
     """
     s = 0.0
     nn = 0.0
-    for w, ui in zip(dq, u_ref):
+    for w, ui in zip(dq, u_ref, strict=False):
         s += w * ui
         nn += w * w
     s_max = min(-psi00 / k01, -psi00 / k11)
@@ -114,7 +114,7 @@ def project_position(psi00: float, k01: float, k11: float, dq, u_ref) -> tuple[f
     if s <= s_max:
         return tuple(u_ref)
     lam = (s - s_max) / nn
-    return tuple(ui - lam * w for w, ui in zip(dq, u_ref))
+    return tuple(ui - lam * w for w, ui in zip(dq, u_ref, strict=False))
 
 
 def position_min_norm_law(psi00: float, k11: float, dq) -> tuple[float, ...]:
@@ -179,12 +179,13 @@ def compute_position_rows(model, limits: PositionLimits, bounds: InertiaBounds, 
     qv = as_vector(q, n, "q")
     dqv = as_vector(dq, n, "dq")
     check_bounds(bounds)
+    c = check_positive(c, "c (alpha_3 gain)")
     p, J = task_kinematics(model, qv)
     h, gq, factors = composed_h(limits, p, J)
     check_inside(factors, "compute_position_rows")
     dql = dqv.tolist()
-    lfh = sum(g * w for g, w in zip(gq, dql))
-    psi00, k01, k11 = position_rows(h, lfh, sum(w * w for w in dql), bounds, float(c))
+    lfh = sum(g * w for g, w in zip(gq, dql, strict=False))
+    psi00, k01, k11 = position_rows(h, lfh, sum(w * w for w in dql), bounds, c)
     return PositionRows(h, lfh, psi00, tuple(k01 * w for w in dql), tuple(k11 * w for w in dql), k01, k11)
 
 
@@ -224,7 +225,19 @@ def position_rows_batch(h, lfh, dq_sq, bounds: InertiaBounds, c: float):
 
 
 __all__ = [
-    "alpha3", "composed_h", "position_barrier", "position_barrier_dot", "position_rows", "position_s_max",
-    "project_position", "position_min_norm_law", "PositionRows", "compute_position_rows", "filter_position",
-    "project_position_batch", "position_rows_batch", "task_kinematics", "check_inside",
+    "PositionRows",
+    "alpha3",
+    "check_inside",
+    "composed_h",
+    "compute_position_rows",
+    "filter_position",
+    "position_barrier",
+    "position_barrier_dot",
+    "position_min_norm_law",
+    "position_rows",
+    "position_rows_batch",
+    "position_s_max",
+    "project_position",
+    "project_position_batch",
+    "task_kinematics",
 ]

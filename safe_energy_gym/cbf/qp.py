@@ -58,7 +58,7 @@ def project_halfspace(a, s_max: float, u_ref) -> tuple[float, ...]:
     """
     s = 0.0
     aa = 0.0
-    for ai, ui in zip(a, u_ref):
+    for ai, ui in zip(a, u_ref, strict=False):
         s += ai * ui
         aa += ai * ai
     if s <= s_max:
@@ -69,7 +69,7 @@ def project_halfspace(a, s_max: float, u_ref) -> tuple[float, ...]:
             return tuple(u_ref)
         return project_halfspace([ai / amax for ai in a], s_max / amax, u_ref)  # |a|^2 underflowed
     lam = (s - s_max) / aa
-    return tuple(ui - lam * ai for ai, ui in zip(a, u_ref))
+    return tuple(ui - lam * ai for ai, ui in zip(a, u_ref, strict=False))
 
 
 def _solve_linear(M: list[list[float]], r: list[float]) -> list[float] | None:
@@ -98,7 +98,7 @@ def _solve_linear(M: list[list[float]], r: list[float]) -> list[float] | None:
             (a * (r1 * i - f * r2) + r0 * c1 + c * (d * r2 - r1 * g)) / det,
             (a * (e * r2 - r1 * h) + b * (r1 * g - d * r2) + r0 * c2) / det,
         ]
-    A = [row[:] + [ri] for row, ri in zip(M, r)]
+    A = [[*row[:], ri] for row, ri in zip(M, r, strict=False)]
     scale = max(max(abs(v) for v in row[:k]) for row in A) or 1.0
     for col in range(k):
         piv = max(range(col, k), key=lambda i: abs(A[i][col]))
@@ -120,7 +120,7 @@ def _solve_linear(M: list[list[float]], r: list[float]) -> list[float] | None:
 
 
 def _dot(a, b) -> float:
-    return sum(x * y for x, y in zip(a, b))
+    return sum(x * y for x, y in zip(a, b, strict=False))
 
 
 def _enumerate(rows, betas, zref, tol_rel=FEAS_TOL):
@@ -169,7 +169,7 @@ def _enumerate(rows, betas, zref, tol_rel=FEAS_TOL):
                 if j in S:
                     continue
                 vj = val[j]
-                for li, c in zip(lam, Gc):
+                for li, c in zip(lam, Gc, strict=False):
                     vj -= li * c[j]
                 if vj - betas[j] > tols[j]:
                     ok = False
@@ -177,7 +177,7 @@ def _enumerate(rows, betas, zref, tol_rel=FEAS_TOL):
             if not ok:
                 continue
             z = list(zref)
-            for li, i in zip(lam, S):
+            for li, i in zip(lam, S, strict=False):
                 ri = rows[i]
                 for j in range(k):
                     z[j] -= li * ri[j]
@@ -185,14 +185,14 @@ def _enumerate(rows, betas, zref, tol_rel=FEAS_TOL):
                 res = [_dot(rows[i], z) - betas[i] for i in S]
                 dl = _solve_linear([[Gc[b][a] for b in range(size)] for a in S], res)
                 if dl is not None:
-                    for di, i in zip(dl, S):
+                    for di, i in zip(dl, S, strict=False):
                         ri = rows[i]
                         for j in range(k):
                             z[j] += di * ri[j]
-                    lam = [li - di for li, di in zip(lam, dl)]
+                    lam = [li - di for li, di in zip(lam, dl, strict=False)]
             if min(lam) >= -1e-9 * (1.0 + max(abs(v) for v in lam)):
                 return tuple(z), S
-            d = sum((zj - rj) ** 2 for zj, rj in zip(z, zref))
+            d = sum((zj - rj) ** 2 for zj, rj in zip(z, zref, strict=False))
             if best is None or d < best[0]:
                 best = (d, tuple(z), S)
     if best is not None:
@@ -203,8 +203,8 @@ def _enumerate(rows, betas, zref, tol_rel=FEAS_TOL):
 def _least_violating(rows, betas, hard, hard_b, kdim, art_bound, boxed):
     """min t s.t. rows[i].u - t <= betas[i], hard rows (box), |u_j| <= art_bound for unboxed j, by vertex
     enumeration of the LP in (u, t) (only vertices with at least one relaxed row can bound t)."""
-    relaxed = [(list(r) + [-1.0], bb) for r, bb in zip(rows, betas)]
-    others = [(list(r) + [0.0], bb) for r, bb in zip(hard, hard_b)]
+    relaxed = [([*list(r), -1.0], bb) for r, bb in zip(rows, betas, strict=False)]
+    others = [([*list(r), 0.0], bb) for r, bb in zip(hard, hard_b, strict=False)]
     for j in range(kdim):
         if not boxed:
             for sgn in (1.0, -1.0):
@@ -269,7 +269,7 @@ def _solve(A, b, u_ref, box, sw) -> QPSolution:
     has_slack = k > n
     zref = u_ref + [0.0] * (k - n)
     rows, betas, idx, zero_bad = [], [], [], []
-    for i, (row, bi) in enumerate(zip(A, b)):
+    for i, (row, bi) in enumerate(zip(A, b, strict=False)):
         zr = row[:n] + ([row[n] / sw] if has_slack else [])
         nr = math.hypot(*zr)
         if nr == 0.0:
@@ -292,7 +292,7 @@ def _solve(A, b, u_ref, box, sw) -> QPSolution:
     if res is not None:
         z, S = res
         x = tuple(z[:n]) + ((z[n] / sw,) if has_slack else ())
-        viol = max([_dot(r, z) - bb for r, bb in zip(rows, betas)] or [0.0])
+        viol = max([_dot(r, z) - bb for r, bb in zip(rows, betas, strict=False)] or [0.0])
         return QPSolution(x, True, tuple(idx[i] for i in S), viol)
     # ---- infeasible: least-violating choice (slack rows are always satisfiable through delta) ----
     relax = [i for i in range(m_rows) if not (has_slack and rows[i][n] != 0.0)]
@@ -304,7 +304,7 @@ def _solve(A, b, u_ref, box, sw) -> QPSolution:
     t, zu = _least_violating(urows, ubetas, hard, hard_b, n, 1e3 * scale, box is not None)
     if zu is None:  # cannot happen with a finite artificial box; keep a safe, finite answer
         zu, t = [0.0] * n, math.inf
-    t0 = max(zero_bad + [t if math.isfinite(t) else 0.0, 0.0])
+    t0 = max([*zero_bad, t if math.isfinite(t) else 0.0, 0.0])
     relaxed = [betas[i] + (t0 * (1.0 + 1e-9) + 1e-12 if i in relax else 0.0) for i in range(m_rows)]
     relaxed += hard_b
     res = _enumerate(rows, relaxed, zref, tol_rel=1e-7)
@@ -316,27 +316,27 @@ def _solve(A, b, u_ref, box, sw) -> QPSolution:
         z = list(zu) + ([0.0] if has_slack else [])
         if has_slack:  # smallest delta satisfying every slack row
             need = [(_dot(rows[i][:n], zu) - betas[i]) / -rows[i][n] for i in range(m_rows) if rows[i][n] < 0]
-            z[n] = max(need + [0.0])
+            z[n] = max([*need, 0.0])
         active = ()
     if box is not None:  # the box is hard: remove any tolerance-level excursion
         for j in range(n):
             z[j] = min(max(z[j], -box[j]), box[j])
     x = tuple(z[:n]) + ((z[n] / sw,) if has_slack else ())
-    viol = max([_dot(r, z) - bb for r, bb in zip(rows, betas)] + zero_bad + [0.0])
+    viol = max([_dot(r, z) - bb for r, bb in zip(rows, betas, strict=False)] + zero_bad + [0.0])
     return QPSolution(tuple(float(v) for v in x), False, active, float(viol))
 
 
 def max_row_violation(A, b, x, u_max=None) -> float:
     """Largest violation max_i (a_i . x - b_i) / |a_i| (and of the box), in x units; <= 0 if feasible."""
     worst = -math.inf
-    for row, bi in zip(A, b):
+    for row, bi in zip(A, b, strict=False):
         nr = math.hypot(*row)
         v = _dot(row, x) - bi
         worst = max(worst, v / nr if nr > 0 else (v if v > 0 else -math.inf))
     if u_max is not None:
-        for xi, ui in zip(x, u_max):
+        for xi, ui in zip(x, u_max, strict=False):
             worst = max(worst, abs(xi) - ui)
     return worst if worst > -math.inf else 0.0
 
 
-__all__ = ["QPSolution", "solve_qp", "project_halfspace", "max_row_violation", "FEAS_TOL"]
+__all__ = ["FEAS_TOL", "QPSolution", "max_row_violation", "project_halfspace", "solve_qp"]

@@ -40,6 +40,7 @@ import math
 
 from ..errors import InvalidParameterError
 from .base import SafetyFilter
+from .braking import max_face_acceleration
 from .constraints import PositionLimits, VelocityLimit
 from .qp2 import project_polygon
 from .spec import SafetySpec
@@ -109,6 +110,7 @@ class SampledArmFilter(SafetyFilter):
     def reset(self) -> None:
         self.box = self.box0  # (m1_lo, m1_hi, m2_lo, m2_hi) kg
         self._prev = None
+        self._tick_no = 0
 
     @property
     def mass_box(self) -> tuple[float, float, float, float]:
@@ -197,21 +199,8 @@ class SampledArmFilter(SafetyFilter):
 
     # ---------------------------------------------------------------- face machinery
     def _a_star(self, d0: float, v0: float) -> float:
-        dt, a_b, eps = self.dt, self.a_b, self.eps_d
-        h0 = d0 - eps - max(v0, 0.0) ** 2 / (2.0 * a_b)
-        target = (1.0 - self.lam) * max(h0, 0.0)
-        r = d0 - eps - 0.5 * v0 * dt - target
-        if r >= 0.0:
-            x = a_b * (-0.5 * dt + math.sqrt(0.25 * dt * dt + 2.0 * r / a_b))
-            a_ii = (x - v0) / dt
-        else:
-            a_ii = 2.0 * (d0 - eps - v0 * dt - target) / (dt * dt)
-        a_i = 2.0 * (d0 - eps - v0 * dt) / (dt * dt)
-        if v0 > 0.0 and a_i < -v0 / dt:
-            a_i = -v0 * v0 / (2.0 * max(d0 - eps, 1e-300))
-        return min(a_ii, a_i)
+        return max_face_acceleration(d0, v0, self.dt, self.a_b, self.eps_d, self.lam)
 
-    # ---------------------------------------------------------------- identification
     def _phi(self, q1, q2, w1, w2):
         lv, g = self.l, self.g
         s = math.sin(q1)
@@ -280,8 +269,12 @@ class SampledArmFilter(SafetyFilter):
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
         q1, q2, w1, w2 = q[0], q[1], dq[0], dq[1]
         b = self.box
-        if self.identify and self._prev is not None and (b[1] > b[0] * 1.001 or b[3] > b[2] * 1.001):
-            self._identify(q1, q2, w1, w2)  # (skipped once both masses are known to 0.1 %)
+        if self.identify and self._prev is not None:
+            # every tick while a mass is known to worse than 5 %, then every 8th tick (any subset of
+            # ticks keeps the set rigorous; this only trades learning speed for time)
+            self._tick_no += 1
+            if b[1] > b[0] * 1.05 or b[3] > b[2] * 1.05 or not self._tick_no & 7:
+                self._identify(q1, q2, w1, w2)
         active, s2 = self._limits(q1, q2, w1, w2)
         U0, U1 = self.U
         rows = [(1.0, 0.0, U0), (-1.0, 0.0, U0), (0.0, 1.0, U1), (0.0, -1.0, U1)]

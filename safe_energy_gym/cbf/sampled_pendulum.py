@@ -56,6 +56,7 @@ import math
 
 from ..errors import InvalidParameterError
 from .base import SafetyFilter
+from .braking import max_face_acceleration
 from .constraints import PositionLimits, VelocityLimit
 from .spec import SafetySpec
 
@@ -133,8 +134,16 @@ class SampledPendulumFilter(SafetyFilter):
 
     def reset(self) -> None:
         self.w_lo, self.w_hi = self.w_range0
-        self.a_b = self._braking(self.w_lo, self.w_hi)
+        self._set_interval(self.w_lo, self.w_hi)
         self._prev = None  # (theta, theta_dot, T) of the last tick
+
+    def _set_interval(self, w_lo: float, w_hi: float) -> None:
+        """Adopt [w_lo, w_hi] (1/kg) and the constants of the fast path that depend on it."""
+        self.w_lo, self.w_hi = w_lo, w_hi
+        self.a_b = self._braking(w_lo, w_hi)
+        self._a_abs_dt = (self.U * w_hi + self.gl) * self.dt  # bound on |delta theta_dot| in a tick
+        self._inv_2ab = 1.0 / (2.0 * self.a_b) if self.a_b > 0.0 else math.inf
+        self._learning = self.identify and w_hi > w_lo * 1.0001  # stop once known to 0.01 %
 
     # ---- identification ----
     def _identify(self, th: float, om: float) -> None:
@@ -159,9 +168,8 @@ class SampledPendulumFilter(SafetyFilter):
         if lo > hi:
             lo, hi = hi, lo
         new_lo, new_hi = max(self.w_lo, lo), min(self.w_hi, hi)
-        if new_lo <= new_hi:
-            self.w_lo, self.w_hi = new_lo, new_hi
-            self.a_b = self._braking(self.w_lo, self.w_hi)
+        if new_lo <= new_hi and (new_lo > self.w_lo or new_hi < self.w_hi):
+            self._set_interval(new_lo, new_hi)
         # An empty intersection means the measurement left the model (e.g. an unmodelled disturbance):
         # keep the old interval rather than trusting it.
 
@@ -193,23 +201,7 @@ class SampledPendulumFilter(SafetyFilter):
 
     def _face_a_star(self, d0: float, v0: float) -> float:
         """Largest worst-case face acceleration A (rad/s^2) satisfying (S3) (i) and (ii)."""
-        dt, a_b, eps = self.dt, self.a_b, self.eps_d
-        if a_b <= 0.0:
-            return -math.inf
-        h0 = d0 - eps - max(v0, 0.0) ** 2 / (2.0 * a_b)
-        target = (1.0 - self.lam) * max(h0, 0.0)
-        # (ii): h_end(A) = d0 - eps - v0 dt - A dt^2/2 - (v0 + A dt)_+^2 / (2 a_b) >= target
-        r = d0 - eps - 0.5 * v0 * dt - target
-        if r >= 0.0:
-            x = a_b * (-0.5 * dt + math.sqrt(0.25 * dt * dt + 2.0 * r / a_b))
-            a_ii = (x - v0) / dt
-        else:
-            a_ii = 2.0 * (d0 - eps - v0 * dt - target) / (dt * dt)
-        # (i): min over the tick of d0 - v0 t - A t^2 / 2 >= eps
-        a_i = 2.0 * (d0 - eps - v0 * dt) / (dt * dt)
-        if v0 > 0.0 and a_i < -v0 / dt:
-            a_i = -v0 * v0 / (2.0 * max(d0 - eps, 1e-300))
-        return min(a_ii, a_i)
+        return max_face_acceleration(d0, v0, self.dt, self.a_b, self.eps_d, self.lam)
 
     def _interval(self, th: float, om: float) -> tuple[float, float]:
         """Admissible torque interval [T_lo, T_hi] (N m) before the actuator box."""
@@ -226,20 +218,36 @@ class SampledPendulumFilter(SafetyFilter):
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
         th, om, t_ref = q[0], dq[0], u_ref[0]
         U = self.U
-        if self._prev is not None and self.identify and self.w_hi > self.w_lo * 1.0001:
+        if self._learning and self._prev is not None:
             self._identify(th, om)
-        t = t_ref if -U <= t_ref <= U else (U if t_ref > U else -U)
         # Fast path: no torque in the box can make a constraint bind within this tick (the worst
         # acceleration |theta_ddot| <= U w_hi + g/L is used for every face), so nothing to project.
-        dt = self.dt
-        a_abs = U * self.w_hi + self.gl
+        vv = (om if om > 0.0 else -om) + self._a_abs_dt
         if self.position:
-            vv = (om if om > 0.0 else -om) + a_abs * dt
-            d = min(self.upper - th, th - self.lower) - self.eps_d - vv * dt
-            if d - vv * vv / (2.0 * self.a_b) >= (1.0 - self.lam) * d + 1e-12 and self.a_b > 0.0:
-                return self._done(th, om, t_ref, t, True)
-        elif om + a_abs * dt <= self.v_max - self.eps_v:
-            return self._done(th, om, t_ref, t, True)
+            d = self.upper - th
+            if th - self.lower < d:
+                d = th - self.lower
+            # h_end >= (1 - lam) h0 holds for every torque if lam (d - eps) - vv dt >= vv^2 / (2 a_b)
+            fast = self.lam * (d - self.eps_d) - vv * self.dt >= vv * vv * self._inv_2ab
+        else:
+            fast = om + self._a_abs_dt <= self.v_max - self.eps_v
+        if fast:
+            t = t_ref if -U <= t_ref <= U else (U if t_ref > U else -U)
+            self._prev = (th, om, t)
+            st = self.stats
+            st.ticks += 1
+            if t != t_ref:
+                st.intervened += 1
+            a = t if t >= 0.0 else -t
+            if a > st.peak_torque:
+                st.peak_torque = a
+            out = (t,)
+            self._last = (u_ref, out)
+            return out
+        return self._project_slow(th, om, t_ref)
+
+    def _project_slow(self, th: float, om: float, t_ref: float) -> tuple[float, ...]:
+        U = self.U
         t_lo, t_hi = self._interval(th, om)
         lo, hi = max(t_lo, -U), min(t_hi, U)
         fallback = False
@@ -258,28 +266,9 @@ class SampledPendulumFilter(SafetyFilter):
                 t = U
             else:
                 t = 0.5 * (t_lo + t_hi)
-        return self._done(th, om, t_ref, t, certified, fallback)
-
-    def _done(self, th: float, om: float, t_ref: float, t: float, certified: bool,
-              fallback: bool = False) -> tuple[float]:
-        """Remember the tick for identification and update the counters (inline :meth:`_record`)."""
         self._prev = (th, om, t)
-        st = self.stats
-        st.ticks += 1
-        if abs(t - t_ref) > 1e-6 * (1.0 + abs(t_ref)):
-            st.intervened += 1
-        if not certified:
-            st.uncertified += 1
-            self.total_uncertified += 1
-        if fallback:
-            st.fallbacks += 1
-            self.total_fallbacks += 1
-        a = t if t >= 0.0 else -t
-        if a > st.peak_torque:
-            st.peak_torque = a
         out = (t,)
-        st.last_u = out
-        st.last_ref = (t_ref,)
+        self._record((t_ref,), out, certified, fallback)
         return out
 
     def _solve_osqp(self, t_ref: float, lo: float, hi: float) -> tuple[float, bool]:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 
-from .._validate import as_vector
+from .._validate import as_vector, check_positive
 from ..errors import InvalidParameterError, OutsideSafeSetError
 from ..models.bounds import InertiaBounds, check_bounds
 from .constraints import VelocityLimit
@@ -113,7 +113,7 @@ def vc_min_norm_law(psi10: float, psi11: float, psi_hat, gamma: float) -> tuple[
         return (0.0,) * (1 + len(psi_hat))
     nn = 1.0 + gamma * gamma * sum(v * v for v in psi_hat)
     f = -(psi10 / gamma) / (psi11 * nn)
-    return (f,) + tuple(f * gamma * v for v in psi_hat)
+    return (f, *tuple(f * gamma * v for v in psi_hat))
 
 
 # ---------------------------------------------------------------- pendulum laws of Section VI-A
@@ -195,6 +195,7 @@ def compute_arm_velocity_halfspace(model, limit: VelocityLimit, bounds: InertiaB
     InvalidParameterError at a (near) singular Jacobian (|det J| < 1e-9)."""
     qv, dqv = as_vector(q, 2, "q"), as_vector(dq, 2, "dq")
     check_bounds(bounds)
+    c = check_positive(c, "c (alpha_3 gain)")
     if not 0.0 < gamma <= 1.0:
         raise InvalidParameterError(f"gamma: got {gamma!r}; expected 0 < gamma < 1 (Corollary 2), e.g. 0.9.")
     J = model.task_jacobian(qv)
@@ -217,8 +218,18 @@ def compute_arm_velocity_halfspace(model, limit: VelocityLimit, bounds: InertiaB
 
 
 __all__ = [
-    "velocity_barrier", "velocity_barrier_dot", "velocity_barrier_dot_reduced", "schur_complement",
-    "task_inertia", "velocity_rows", "velocity_s_max", "vc_min_norm_law", "pendulum_position_law_paper",
-    "pendulum_velocity_barrier_paper", "pendulum_velocity_law_paper", "pendulum_velocity_torque_max",
-    "arm_velocity_halfspace", "compute_arm_velocity_halfspace",
+    "arm_velocity_halfspace",
+    "compute_arm_velocity_halfspace",
+    "pendulum_position_law_paper",
+    "pendulum_velocity_barrier_paper",
+    "pendulum_velocity_law_paper",
+    "pendulum_velocity_torque_max",
+    "schur_complement",
+    "task_inertia",
+    "vc_min_norm_law",
+    "velocity_barrier",
+    "velocity_barrier_dot",
+    "velocity_barrier_dot_reduced",
+    "velocity_rows",
+    "velocity_s_max",
 ]

@@ -47,7 +47,7 @@ def test_baseline_satisfies_its_hocbf_condition_along_true_dynamics_at_the_nomin
     rng = np.random.default_rng(60)
     f = ModelBasedFilter(spec)
     nominal = np.array(spec.nominal_masses)
-    for q, dq in zip(sampler(rng, 800), sample_speeds(rng, 800, model.n, hi=3.0)):
+    for q, dq in zip(sampler(rng, 800), sample_speeds(rng, 800, model.n, hi=3.0), strict=False):
         u = f.filter_tick(q.tolist(), dq.tolist(), rng.uniform(-300, 300, model.n).tolist())
         assert f.stats.uncertified == 0, "baseline QP unexpectedly infeasible with a large torque box"
         for margin, scale in _hocbf_margins(f, model, limits, q, dq, u, nominal):
@@ -66,7 +66,7 @@ def test_model_based_baseline_violates_its_condition_for_masses_far_from_nominal
     masses = np.full(model.n_masses, true_mass)
     N = 800
     bad = 0
-    for q, dq in zip(sampler(rng, N), sample_speeds(rng, N, model.n, hi=3.0)):
+    for q, dq in zip(sampler(rng, N), sample_speeds(rng, N, model.n, hi=3.0), strict=False):
         u = f.filter_tick(q.tolist(), dq.tolist(), rng.uniform(-300, 300, model.n).tolist())
         bad += any(m < -1e-6 * (1 + s) for m, s in _hocbf_margins(f, model, limits, q, dq, u, masses))
     assert bad / N > 0.05, bad / N

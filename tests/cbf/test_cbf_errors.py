@@ -104,7 +104,7 @@ def test_non_positive_or_reversed_mass_ranges_are_rejected(mass_range):
 def test_non_positive_nominal_masses_gains_and_bad_choices_are_rejected():
     with pytest.raises(InvalidParameterError, match="nominal_masses"):
         SafetySpec(ARM, ARM_BOX, u_max=(1.0, 1.0), nominal_masses=(1.0, 0.0))
-    with pytest.raises(InvalidParameterError, match="PaperFilter.c"):
+    with pytest.raises(InvalidParameterError, match=r"PaperFilter\.c"):
         PaperFilter(pend_spec(PEND_LIMITS), c=-1.0)
     with pytest.raises(InvalidParameterError, match="gamma"):
         PaperFilter(arm_spec(ARM_VEL), gamma=0.0)
@@ -136,3 +136,11 @@ def test_qp_solvers_reject_nan_shapes_and_bad_parameters():
 def test_every_error_shares_the_library_base_class():
     for cls in (InvalidInputError, InvalidParameterError, OutsideSafeSetError):
         assert issubclass(cls, SafeEnergyGymError) and issubclass(cls, ValueError)
+
+
+@pytest.mark.parametrize("c", [0.0, -5.0, math.inf])
+def test_non_positive_alpha_gain_is_rejected_by_the_validated_row_functions(c):
+    with pytest.raises(InvalidParameterError, match="alpha_3 gain"):
+        compute_position_rows(PEND, PEND_LIMITS, pendulum_bounds(), [0.1], [0.2], c)
+    with pytest.raises(InvalidParameterError, match="alpha_3 gain"):
+        compute_arm_velocity_halfspace(ARM, ARM_VEL, arm_bounds(), Q_IN, [0.0, 0.0], (1, 1), c, 0.9)

@@ -79,7 +79,7 @@ def test_osqp_backend_filter_equals_closed_form_filter(key, cls):
     rng = np.random.default_rng(70)
     fc, fo = cls(spec), cls(spec, backend="osqp")
     qs, dqs = _states(rng, spec, 1500)
-    for q, dq in zip(qs, dqs):
+    for q, dq in zip(qs, dqs, strict=False):
         ur = rng.uniform(-300, 300, spec.n).tolist()
         uc = fc.filter_tick(q.tolist(), dq.tolist(), ur)
         uo = fo.filter_tick(q.tolist(), dq.tolist(), ur)
@@ -162,7 +162,7 @@ def test_fast_float_path_equals_generic_model_path(model, limits, sampler):
     spec_fast = SafetySpec(model, limits, u_max=(1000.0,) * model.n, nominal_masses=(1.0,) * model.n_masses)
     spec_gen = SafetySpec(duck, limits, u_max=(1000.0,) * model.n, nominal_masses=(1.0,) * model.n_masses)
     f_fast, f_gen = PaperFilter(spec_fast), PaperFilter(spec_gen, bounds=b, c=f_fast_c(model))
-    for q, dq in zip(sampler(rng, 500), sample_speeds(rng, 500, model.n)):
+    for q, dq in zip(sampler(rng, 500), sample_speeds(rng, 500, model.n), strict=False):
         ur = rng.uniform(-300, 300, model.n).tolist()
         a = f_fast.filter_tick(q.tolist(), dq.tolist(), ur)
         g = f_gen.filter_tick(q.tolist(), dq.tolist(), ur)

@@ -59,6 +59,6 @@ def test_importing_cbf_and_models_loads_no_rl_or_gym_package_subprocess():
         print("LOADED:" + ",".join(bad))
         """
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().endswith("LOADED:"), out.stdout

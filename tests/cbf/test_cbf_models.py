@@ -24,7 +24,7 @@ def _random_states(rng, model, N):
 def test_inertia_is_symmetric_positive_definite_for_all_masses(model):
     rng = np.random.default_rng(0)
     q, _, m = _random_states(rng, model, 500)
-    for qi, mi in zip(q, m):
+    for qi, mi in zip(q, m, strict=False):
         if model.n == 2 and abs(math.sin(qi[0])) < 1e-3:
             continue  # det D = l^4 (m1 m2 + m2^2 sin^2 q1) > 0 anyway; keep away from roundoff
         D = model.inertia(qi, mi)
@@ -37,7 +37,7 @@ def test_ddot_minus_2c_is_skew_symmetric(model):
     rng = np.random.default_rng(1)
     q, dq, m = _random_states(rng, model, 300)
     eps = 1e-6
-    for qi, dqi, mi in zip(q, dq, m):
+    for qi, dqi, mi in zip(q, dq, m, strict=False):
         Ddot = (model.inertia(qi + eps * dqi, mi) - model.inertia(qi - eps * dqi, mi)) / (2 * eps)
         N = Ddot - 2.0 * model.coriolis(qi, dqi, mi)
         assert np.allclose(N, -N.T, rtol=0, atol=FD_RTOL * (1 + np.abs(Ddot).max()))
@@ -47,7 +47,7 @@ def test_ddot_minus_2c_is_skew_symmetric(model):
 def test_forward_dynamics_solves_euler_lagrange_equation(model):
     rng = np.random.default_rng(2)
     q, dq, m = _random_states(rng, model, 200)
-    for qi, dqi, mi in zip(q, dq, m):
+    for qi, dqi, mi in zip(q, dq, m, strict=False):
         u = rng.normal(0, 50, model.n)
         qdd = model.forward_dynamics(qi, dqi, u, mi)
         lhs = model.inertia(qi, mi) @ qdd + model.coriolis(qi, dqi, mi) @ dqi + model.gravity(qi, mi)
@@ -66,7 +66,7 @@ def test_kinetic_energy_is_conserved_with_zero_net_torque_and_no_gravity(model):
         dt = 2e-4
         for _ in range(2500):
             # RK4 with the gravity-cancelling torque evaluated at each stage
-            def f(x):
+            def f(x, m=m):
                 n = model.n
                 return np.concatenate([x[n:], model.forward_dynamics(x[:n], x[n:], model.gravity(x[:n], m), m)])
 
@@ -97,7 +97,7 @@ def test_task_jacobian_matches_finite_differences(model):
 def test_jdot_qdot_matches_finite_differences(model):
     rng = np.random.default_rng(5)
     eps = 1e-6
-    for qi, dqi in zip(rng.uniform(-3, 3, (200, model.n)), rng.normal(0, 2, (200, model.n))):
+    for qi, dqi in zip(rng.uniform(-3, 3, (200, model.n)), rng.normal(0, 2, (200, model.n)), strict=False):
         fd = (model.task_jacobian(qi + eps * dqi) - model.task_jacobian(qi - eps * dqi)) / (2 * eps) @ dqi
         assert np.allclose(model.task_jdot_qdot(qi, dqi), fd, rtol=FD_RTOL, atol=FD_ATOL * (1 + dqi @ dqi))
 
@@ -106,7 +106,7 @@ def test_jdot_qdot_matches_finite_differences(model):
 def test_gravity_is_gradient_of_potential_energy(model):
     rng = np.random.default_rng(6)
     eps = 1e-6
-    for qi, mi in zip(rng.uniform(-3, 3, (200, model.n)), sample_masses(rng, model, 200)):
+    for qi, mi in zip(rng.uniform(-3, 3, (200, model.n)), sample_masses(rng, model, 200), strict=False):
         fd = np.array([
             (model.potential_energy(qi + eps * e, mi) - model.potential_energy(qi - eps * e, mi)) / (2 * eps)
             for e in np.eye(model.n)
@@ -150,7 +150,7 @@ def test_derived_arm_bounds_cover_every_mass_in_range_and_schur_bound_holds_in_t
     qs = sample_arm_inside(rng, 1500)
     masses = sample_masses(rng, ARM, 1500)
     masses[:4] = [[0.1, 0.1], [0.1, 10.0], [10.0, 0.1], [10.0, 10.0]]
-    for qi, mi in zip(qs, masses):
+    for qi, mi in zip(qs, masses, strict=False):
         lam = np.linalg.eigvalsh(ARM.inertia(qi, mi))
         assert b.e_lo <= lam[0] / 2 * (1 + 1e-12) and lam[1] / 2 <= b.e_hi * (1 + 1e-12)
         assert np.linalg.norm(ARM.gravity(qi, mi)) <= b.g_max * (1 + 1e-12)

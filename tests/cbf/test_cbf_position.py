@@ -66,7 +66,7 @@ def test_lie_derivative_lfh_equals_time_derivative_of_h_along_motion(model, limi
     rng = np.random.default_rng(11)
     b = pendulum_bounds() if model.n == 1 else arm_bounds()
     eps = 1e-6
-    for q, dq in zip(sampler(rng, 200), sample_speeds(rng, 200, model.n, hi=3.0)):
+    for q, dq in zip(sampler(rng, 200), sample_speeds(rng, 200, model.n, hi=3.0), strict=False):
         rows = compute_position_rows(model, limits, b, q, dq, 1.0)
         fd = (_h(model, limits, q + eps * dq)[0] - _h(model, limits, q - eps * dq)[0]) / (2 * eps)
         assert rows.lfh == pytest.approx(fd, rel=FD_RTOL, abs=FD_ATOL)
@@ -77,7 +77,7 @@ def test_barrier_dot_eq20_matches_finite_difference_along_true_dynamics(model, l
     rng = np.random.default_rng(12)
     dt = 1e-5
     qs = sampler(rng, 60)
-    for q, dq, m in zip(qs, sample_speeds(rng, 60, model.n, hi=2.0), sample_masses(rng, model, 60)):
+    for q, dq, m in zip(qs, sample_speeds(rng, 60, model.n, hi=2.0), sample_masses(rng, model, 60), strict=False):
         if min(_h(model, limits, q)[2]) < 1e-2:
             continue  # keep the FD step well inside the set
         u = rng.normal(0, 20, model.n)
@@ -101,7 +101,7 @@ def test_filtered_torque_satisfies_true_cbf_condition_for_all_masses(model, limi
     dqs = sample_speeds(rng, N, model.n)
     ms = sample_masses(rng, model, N)
     urs = rng.uniform(-500, 500, (N, model.n)) * log_uniform_scale(rng, N)
-    for q, dq, m, ur in zip(qs, dqs, ms, urs):
+    for q, dq, m, ur in zip(qs, dqs, ms, urs, strict=False):
         u = f.filter_tick(q.tolist(), dq.tolist(), ur.tolist())
         bdot, h, scale = true_position_bdot(model, limits, q, dq, u, m)
         assert bdot <= f.c * h + CERT_RTOL * (scale + f.c * h)
@@ -115,12 +115,12 @@ def log_uniform_scale(rng, N):
 def test_projection_satisfies_both_rows_22_23_and_is_closest(model, limits, sampler):
     rng = np.random.default_rng(14)
     b = pendulum_bounds() if model.n == 1 else arm_bounds()
-    for q, dq in zip(sampler(rng, 500), sample_speeds(rng, 500, model.n)):
+    for q, dq in zip(sampler(rng, 500), sample_speeds(rng, 500, model.n), strict=False):
         rows = compute_position_rows(model, limits, b, q, dq, 100.0)
         ur = rng.normal(0, 200, model.n).tolist()
         u = project_position(rows.psi00, rows.k01, rows.k11, dq.tolist(), ur)
         A, bb = rows.as_matrix()
-        for a, bi in zip(A, bb):
+        for a, bi in zip(A, bb, strict=False):
             assert np.dot(a, u) <= bi + CERT_RTOL * (abs(bi) + np.abs(a) @ np.abs(u))
         ref = solve_qp([list(a) for a in A], list(bb), ur)
         assert np.allclose(u, ref.x, rtol=1e-7, atol=1e-7)
@@ -139,14 +139,14 @@ def test_min_norm_law_28_equals_generic_solver_and_satisfies_both_rows(model, li
     rng = np.random.default_rng(15)
     b = pendulum_bounds() if model.n == 1 else arm_bounds()
     active = 0
-    for q, dq in zip(sampler(rng, 600), sample_speeds(rng, 600, model.n, zero_frac=0.0)):
+    for q, dq in zip(sampler(rng, 600), sample_speeds(rng, 600, model.n, zero_frac=0.0), strict=False):
         rows = compute_position_rows(model, limits, b, q, dq, 100.0)
         u28 = position_min_norm_law(rows.psi00, rows.k11, dq.tolist())
         # (PQP): min |u|^2 s.t. (PC) only
         ref = solve_qp([list(rows.psi11)], [-rows.psi00], [0.0] * model.n)
         assert np.allclose(u28, ref.x, rtol=EXACT_TOL * 1e2, atol=EXACT_TOL * (1 + np.abs(ref.x).max()))
         A, bb = rows.as_matrix()  # Corollary 1: (22) holds too
-        for a, bi in zip(A, bb):
+        for a, bi in zip(A, bb, strict=False):
             assert np.dot(a, u28) <= bi + CERT_RTOL * (abs(bi) + np.abs(a) @ np.abs(u28))
         active += rows.psi00 >= 0
     assert 0 < active < 600  # both branches of (28) were exercised

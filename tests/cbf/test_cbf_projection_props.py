@@ -39,7 +39,7 @@ def test_position_projection_is_feasible_idempotent_and_keeps_safe_references(ab
         assert tuple(u) == tuple(u_ref)
     # the change is along qdot only (the projection onto a half-space with normal qdot)
     d = np.subtract(u, u_ref)
-    if any(dq) and np.abs(d).max() > 0:
+    if any(dq) and np.linalg.norm(d) > 0 and np.linalg.norm(dq) > 0:
         cos = abs(np.dot(d, dq)) / (np.linalg.norm(d) * np.linalg.norm(dq))
         assert cos > 1 - 1e-9
 
@@ -88,7 +88,7 @@ def test_generic_qp_is_feasible_or_flagged_idempotent_and_never_nan(data):
     else:
         assert sol.max_violation > 0
         if u_max is not None:
-            assert all(abs(v) <= m * (1 + 1e-9) for v, m in zip(sol.x, u_max))
+            assert all(abs(v) <= m * (1 + 1e-9) for v, m in zip(sol.x, u_max, strict=False))
 
 
 @SET

@@ -94,9 +94,9 @@ def test_mfqp_closed_form_and_osqp_agree(n):
         s_max = min(-psi00 / k01, -psi00 / k11)
         cf = solve_mfqp(psi0, psi1, dq, s_max, p, u_ref)
         cases.add(cf.case)
-        A = [list(psi1) + [-1.0], list(k01 * dq) + [0.0], list(k11 * dq) + [0.0]]
+        A = [[*list(psi1), -1.0], [*list(k01 * dq), 0.0], [*list(k11 * dq), 0.0]]
         sol, _ = proj.solve(A, [-psi0, -psi00, -psi00], u_ref)
-        bad += not _agree(cf.u + (cf.delta,), sol.x)
+        bad += not _agree((*cf.u, cf.delta), sol.x)
     assert bad == 0
     assert cases == {"none", "clf", "cbf", "clf+cbf"}
     assert proj.fallbacks <= 0.01 * proj.solves, proj.fallbacks

@@ -75,8 +75,8 @@ def test_velocity_barrier_dot_34_matches_finite_difference_along_true_dynamics(m
     rng = np.random.default_rng(20)
     dt = 1e-6
     states = (_arm_vel_states(rng, 60) if model.n == 2 else
-              [(np.array([t]), np.array([w])) for t, w in zip(*_pend_states(rng, 60, h_hi=2.0))])
-    for (q, dq), m in zip(states, sample_masses(rng, model, len(states))):
+              [(np.array([t]), np.array([w])) for t, w in zip(*_pend_states(rng, 60, h_hi=2.0), strict=False)])
+    for (q, dq), m in zip(states, sample_masses(rng, model, len(states)), strict=False):
         u = rng.normal(0, 5, model.n)
         if limit.v_max - float(model.task_jacobian(q)[limit.axis] @ dq) < 0.05:
             continue
@@ -90,7 +90,7 @@ def test_velocity_barrier_dot_34_matches_finite_difference_along_true_dynamics(m
 def test_velocity_barrier_dot_35_equals_34_in_task_coordinates():
     """(35) with the task-space Schur terms of (69)-(70): C_e p_dot + G_e = J^-T (C qdot + G) - D_e J_dot qdot."""
     rng = np.random.default_rng(21)
-    for (q, dq), m in zip(_arm_vel_states(rng, 200), sample_masses(rng, ARM, 200)):
+    for (q, dq), m in zip(_arm_vel_states(rng, 200), sample_masses(rng, ARM, 200), strict=False):
         u = rng.normal(0, 20, 2)
         J = ARM.task_jacobian(q)
         D = ARM.inertia(q, m)
@@ -129,7 +129,7 @@ def test_pendulum_velocity_filter_satisfies_true_condition_65_for_all_masses():
     th, w = _pend_states(rng, 3000)
     ms = sample_masses(rng, PEND, 3000)[:, 0]
     urs = rng.uniform(-500, 500, 3000)
-    for t, wi, m, ur in zip(th, w, ms, urs):
+    for t, wi, m, ur in zip(th, w, ms, urs, strict=False):
         (T,) = f.filter_tick([t], [wi], [ur])
         bdot, h = _bdot_64(t, wi, T, m, PEND_VEL.v_max)
         assert bdot <= f.c * h + CERT_RTOL * (abs(bdot) + f.c * h)
@@ -145,7 +145,7 @@ def test_rows_36_with_the_factor_4_certify_true_condition_for_the_pendulum():
     th, w = _pend_states(rng, 3000)
     ms = sample_masses(rng, PEND, 3000)
     active = 0
-    for t, wi, m in zip(th, w, ms):
+    for t, wi, m in zip(th, w, ms, strict=False):
         h = PEND_VEL.v_max - wi
         ur = [float(rng.uniform(-500, 500))]
         p00, k01, k11 = velocity_rows(h, wi * wi, b, c)
@@ -163,7 +163,7 @@ def test_law_after_65_verbatim_holds_with_derived_constants_and_fails_with_table
     w = PEND_VEL.v_max - log_uniform(rng, 1e-2, 1.0, N)
     b = pendulum_bounds()
     bad_paper = bad_derived = 0
-    for t, wi in zip(th, w):
+    for t, wi in zip(th, w, strict=False):
         for m in (0.1, 1.0, 10.0):
             T = pendulum_velocity_law_paper(wi, PEND_VEL.v_max, b.c_l, b.c_u, 100.0)
             bdot, h = _bdot_64(t, wi, T, m, PEND_VEL.v_max)
@@ -229,7 +229,7 @@ def test_arm_velocity_row_74_is_not_a_guarantee_measured_failure_rate():
     states = _arm_vel_states(rng, 3000, workspace=True)
     ms = sample_masses(rng, ARM, len(states))
     bad = {"min-norm": 0, "filter": 0}
-    for (q, dq), m in zip(states, ms):
+    for (q, dq), m in zip(states, ms, strict=False):
         for mode in bad:
             ur = [0.0, 0.0] if mode == "min-norm" else rng.uniform(-500, 500, 2).tolist()
             u = f.filter_tick(q.tolist(), dq.tolist(), ur)

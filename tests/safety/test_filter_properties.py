@@ -167,3 +167,66 @@ def test_outward_push_gets_close_to_the_limit_for_every_mass(mass):
         env.step(pol(env.unwrapped))
         reach = max(reach, abs(env.unwrapped.q[0]))
     assert math.pi / 2 - 1e-3 < reach < math.pi / 2
+
+
+def _arm_tick(arm, q, dq, u, m, dt, n=50):
+    """One zero-order-hold tick of the arm with a fine RK4; returns (q, dq, min face distance)."""
+    x = [q[0], q[1], dq[0], dq[1]]
+    h = dt / n
+    d_min = math.inf
+
+    def f(s):
+        a = arm.acceleration_scalar(s[0], s[1], s[2], s[3], u[0], u[1], m[0], m[1])
+        return (s[2], s[3], a[0], a[1])
+
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f([x[i] + h / 2 * k1[i] for i in range(4)])
+        k3 = f([x[i] + h / 2 * k2[i] for i in range(4)])
+        k4 = f([x[i] + h * k3[i] for i in range(4)])
+        x = [x[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(4)]
+        p = arm.end_effector(x[:2])
+        d_min = min(d_min, 0.4 - abs(p[0]), min(p[1] - 0.8, 1.6 - p[1]))
+    return x[:2], x[2:], d_min
+
+
+def test_arm_certified_ticks_keep_every_face_budget_for_masses_across_the_box():
+    """Independent check of the arm filter's `certified`, on random states near the box faces and
+    random reference torques, for the corner masses and random ones of its (unidentified) mass box.
+    This also measures the heuristic parts (drift margin, braking authority) the docs declare."""
+    from safe_energy_gym.envs import ik
+
+    arm = TwoLinkArm()
+    spec = SafetySpec(arm, PositionLimits((-0.4, 0.8), (0.4, 1.6)), (0.1, 10.0), 1e-3, (1000.0, 1000.0), (1.0, 1.0))
+    f = make_filter("sampled", spec)
+    rng = np.random.default_rng(1)
+    masses = [(a, b) for a in (0.1, 10.0) for b in (0.1, 10.0)] + [tuple(np.exp(rng.uniform(-2.3, 2.3, 2))) for _ in range(3)]
+    n_cert = 0
+    for _ in range(150):
+        f.reset()
+        p = np.array([rng.uniform(-0.4, 0.4), rng.uniform(0.8, 1.6)])
+        face = rng.integers(4)
+        d = rng.uniform(1e-3, 0.1)
+        if face < 2:
+            p[0] = (0.4 - d) * (1 if face == 0 else -1)
+        else:
+            p[1] = 1.6 - d if face == 2 else 0.8 + d
+        q = ik(p)
+        v = rng.normal(size=2)
+        v *= rng.uniform(0, 1) * math.sqrt(2 * f.a_b * d) / np.linalg.norm(v)
+        dq = np.linalg.solve(arm.jacobian(q), v)
+        u = f.filter_tick(list(q), list(dq), tuple(rng.uniform(-1000, 1000, 2)))
+        if f.stats.uncertified:
+            f.pop_stats()
+            continue
+        n_cert += 1
+        for m in masses:
+            q1, dq1, d_min = _arm_tick(arm, q, dq, u, m, 1e-3)
+            assert d_min > 0.0
+            p1, v1 = arm.end_effector(q1), arm.jacobian(q1) @ dq1
+            for k, sig, bound in ((0, 1, 0.4), (0, -1, -0.4), (1, 1, 1.6), (1, -1, 0.8)):
+                dk = sig * (bound - p1[k])
+                vk = sig * v1[k]
+                assert dk - f.eps_d - max(vk, 0.0) ** 2 / (2 * f.a_b) >= -1e-7, (p, v, m, k, sig)
+        f.pop_stats()
+    assert n_cert > 100

@@ -1,0 +1,60 @@
+"""Fixtures of the agent tests: the CLI runner and one tiny trained run shared by the module's tests.
+
+Budgets are tiny (a few thousand env steps): these tests check the plumbing (files, counters, errors,
+TensorBoard tags), not the learning.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+import safe_energy_gym.cli as sg_cli
+
+#: tiny training budgets (env steps, summed over envs)
+TRAIN_STEPS = 2048
+RESUME_STEPS = 1024
+N_ENVS = 2
+SAFETY_TAGS = ("safety/violations", "safety/cost_rate", "safety/intervention_rate", "safety/h_min",
+               "safety/fallbacks", "safety/uncertified")
+
+
+class CLIResult:
+    def __init__(self, rc: int, out: str, err: str) -> None:
+        self.rc, self.out, self.err = rc, out, err
+
+    def __repr__(self) -> str:  # shown by pytest on failure
+        return f"CLIResult(rc={self.rc}, out={self.out[-2000:]!r}, err={self.err[-2000:]!r})"
+
+
+@pytest.fixture
+def cli(capsys):
+    """``cli(*argv) -> CLIResult`` through ``safe_energy_gym.cli.main``."""
+
+    def run(*argv) -> CLIResult:
+        capsys.readouterr()
+        rc = sg_cli.main([str(a) for a in argv])
+        cap = capsys.readouterr()
+        return CLIResult(rc, cap.out, cap.err)
+
+    return run
+
+
+def train_argv(out, safety: str = "energy", steps: int = TRAIN_STEPS, *extra) -> list:
+    return ["train", "--env", "pendulum", "--safety", safety, "--timesteps", steps, "--n-envs", N_ENVS,
+            "--seed", 0, "--out", out, "--no-progress", *extra]
+
+
+@pytest.fixture(scope="module")
+def energy_run(tmp_path_factory):
+    """A pendulum run trained with the energy filter: (run dir, CLIResult of train)."""
+    out = tmp_path_factory.mktemp("energy") / "run"
+    import contextlib
+    import io
+
+    so, se = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(so), contextlib.redirect_stderr(se):
+        rc = sg_cli.main([str(a) for a in train_argv(out)])
+    return out, CLIResult(rc, so.getvalue(), se.getvalue())
