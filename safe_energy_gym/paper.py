@@ -33,8 +33,8 @@ from .paper_sims import RunSpec, Setup, build_runs, execute, quick_setup
 FIGURES = ("fig2", "fig3", "fig4")
 TABLE_COLUMNS = [
     "figure", "constraint", "controller", "feedback", "mass_kg", "min_h", "peak_torque_Nm",
-    "exceeds_actuator_limit", "final_tracking_error_m", "violation", "t_violation_s", "simulated_s",
-    "status", "wall_s",
+    "exceeds_actuator_limit", "final_tracking_error_m", "violation", "t_violation_s", "simulated_s", "duration_s",
+    "status", "uncertified_ticks", "filter_config_certified", "wall_s",
 ]
 TITLES = {
     "fig2": "Fig. 2 - pendulum, position limit |theta| <= pi/2 and velocity limit theta_dot <= v_d (Table II)",
@@ -276,8 +276,7 @@ def make_table(fig: str, results, setup: Setup) -> dict:
         if res["run"]["figure"] != fig:
             continue
         m = res["metrics"]
-        rows.append({k: m.get(k) for k in TABLE_COLUMNS} | (
-            {"uncertified_ticks": m["uncertified_ticks"]} if "uncertified_ticks" in m else {}))
+        rows.append({k: m.get(k) for k in TABLE_COLUMNS})
     return {"figure": fig, "title": TITLES[fig], "parameters": setup.describe(fig), "columns": TABLE_COLUMNS,
             "rows": rows}
 
@@ -300,8 +299,19 @@ MD_COLUMNS = [
     ("constraint", "constraint"), ("controller", "controller"), ("feedback", "feedback"), ("mass_kg", "m (kg)"),
     ("min_h", "min h"), ("peak_torque_Nm", "peak torque (N m)"), ("exceeds_actuator_limit", "> actuator limit"),
     ("final_tracking_error_m", "final error (m)"), ("violation", "violation"), ("t_violation_s", "t viol (s)"),
-    ("simulated_s", "simulated (s)"), ("status", "status"),
+    ("simulated_s", "simulated (s)"), ("uncertified_ticks", "uncertified ticks"), ("status", "status"),
 ]
+
+
+COLUMN_NOTES = (
+    "Columns: *min h* = minimum of h over the run (arm box: h1 h2 of (67), negative outside); *peak torque* = "
+    "max_i |u_i| over the applied torques (the paper's formulations are not clipped; the actuator limit is the "
+    "envs'); *final error* = |p - target| at the end (arm); *violation* = h <= 0 at an accepted solver step "
+    "(continuous) or RK4 step (ZOH), or divergence (joint speed > guard); *t viol* = first such time; the paper's "
+    "formulations stop there (their barrier is undefined for h <= 0), the others continue; *uncertified ticks* = "
+    "the filter's own count (SampledDataFilter: no torque it could prove admissible; PaperFilter: |u| > u_max "
+    "or outside the set)."
+)
 
 
 def format_table_md(table: dict) -> str:
@@ -310,7 +320,8 @@ def format_table_md(table: dict) -> str:
         src = v["source"]
         src = f"*{src}*" if src == "chosen" else src
         lines.append(f"- {k}: {v['value']} [{src}]")
-    lines += ["", "| " + " | ".join(h for _, h in MD_COLUMNS) + " |", "|" + "---|" * len(MD_COLUMNS)]
+    lines += ["", COLUMN_NOTES, "", "| " + " | ".join(h for _, h in MD_COLUMNS) + " |",
+              "|" + "---|" * len(MD_COLUMNS)]
     for r in table["rows"]:
         lines.append("| " + " | ".join(_fmt(r.get(k), k) for k, _ in MD_COLUMNS) + " |")
     lines.append("")
@@ -416,6 +427,72 @@ def _v(x) -> str:
     return f"{x:.3g}"
 
 
+PAPER_CONTROLLERS = ("paper-law", "paper-rows", "paper-mfqp")
+
+
+def findings(summary: dict) -> list[str]:
+    """Data-driven sentences: where the paper's formulations and the default one hold."""
+    rows = [r for t in summary["tables"].values() for r in t["rows"]]
+
+    def group(pred):
+        g = [r for r in rows if pred(r)]
+        nv = [r for r in g if r["violation"]]
+        peaks = [r["peak_torque_Nm"] for r in g if r["peak_torque_Nm"] is not None]
+        over = [r for r in g if r["exceeds_actuator_limit"]]
+        return g, nv, (max(peaks) if peaks else float("nan")), over
+
+    def where(rs):
+        by: dict = {}
+        for r in rs:
+            by.setdefault(f"{r['figure']} {r['constraint']} {r['controller']}", []).append(f"{r['mass_kg']:g}")
+        return ", ".join(f"{k} ({'/'.join(v)} kg)" for k, v in by.items())
+
+    out = []
+    g, nv, peak, over = group(lambda r: r["controller"] in PAPER_CONTROLLERS and r["feedback"] == "continuous")
+    if g:
+        s = (f"Continuous feedback (the setting of Theorems 1-3), the paper's formulations: h stayed > 0 in "
+             f"{len(g) - len(nv)} of {len(g)} runs")
+        s += f"; violated in: {where(nv)}." if nv else "."
+        per_fig = []
+        for fig in summary["tables"]:
+            _, _, p_fig, _ = group(lambda r, fig=fig: r["figure"] == fig and r["controller"] in PAPER_CONTROLLERS
+                                   and r["feedback"] == "continuous")
+            if math.isfinite(p_fig):
+                per_fig.append(f"{fig} {p_fig:.2g} N m")
+        s += (f" The torque they command is not bounded: peak {peak:.2g} N m ({'; '.join(per_fig)}), above the "
+              f"envs' actuator limit in {len(over)} of {len(g)} runs.")
+        out.append(s)
+    g, nv, _, _ = group(lambda r: r["controller"] == "clf-only")
+    if g:
+        out.append(f"CLF only (top of Figs. 3, 4): the constraint was violated in {len(nv)} of {len(g)} runs, so the "
+                   f"CBF rows are what keeps the arm safe in continuous time.")
+    fbs = sorted({float(r["feedback"].split()[1]) for r in rows if r["feedback"].startswith("ZOH")}, reverse=True)
+    for hz in fbs:
+        fb = f"ZOH {hz:g} Hz"
+        g, nv, peak, _ = group(lambda r, fb=fb: r["controller"] in PAPER_CONTROLLERS and r["feedback"] == fb)
+        gs, nvs, peaks, overs = group(lambda r, fb=fb: r["controller"] == "sampled" and r["feedback"] == fb)
+        s = f"Sampled feedback at {hz:g} Hz: the paper's formulations violated in {len(nv)} of {len(g)} runs"
+        s += f" ({where(nv)}; peak torque {peak:.2g} N m)" if nv else ""
+        s += f"; the default SampledDataFilter in {len(nvs)} of {len(gs)}"
+        if nvs:
+            unc = [r for r in nvs if (r.get("uncertified_ticks") or 0) > 0]
+            s += (f" ({where(nvs)}; the filter reported uncertified ticks in {len(unc)} of these: it knows it "
+                  f"cannot certify them)")
+        s += f", peak torque {peaks:.3g} N m (limit respected: {'yes' if not overs else 'no'})."
+        if any(r.get("filter_config_certified") is False for r in gs):
+            s += (" At this rate the pendulum filter's own check of its guarantee's conditions fails "
+                  "(`guarantee['certified_config']` is False).")
+        out.append(s)
+    bad = [c for c in summary.get("constants_check", []) if not c["ok"]]
+    if bad:
+        items = "; ".join(f"{c['system']} {c['constants']} at {c['mass_kg']:g} kg: {c['quantity'].split(' (')[0]} = "
+                          f"{_v(c['value'])} vs c_l = {c['c_l']:g}, c_u = {c['c_u']:g}" for c in bad)
+        out.append(f"The paper's constants do not cover the masses simulated ({len(bad)} checks fail): {items}. "
+                   f"So the continuous-time runs above that held did so without the premise of Theorems 1-3 "
+                   f"(the bounds (21) / Property 2 are sufficient, not necessary, for these trajectories).")
+    return out
+
+
 def format_report(summary: dict, setup: Setup) -> str:
     """reproduce.md: where each formulation holds, the constants check, then every table."""
     lines = ["# Reproduction of the paper's Figs. 2-4", ""]
@@ -424,6 +501,8 @@ def format_report(summary: dict, setup: Setup) -> str:
                  f"setting of the paper's Theorems 1-3); ZOH = evaluated once per period and held.")
     if setup.quick:
         lines += ["", "**Quick mode: one mass, shortened durations; not the paper's figures.**"]
+    lines += ["", "## Findings (generated from the tables below)", ""]
+    lines += [f"- {f}" for f in findings(summary)]
     lines += ["", "## Where each formulation holds", "",
               "| figure | constraint | controller | feedback | holds for all masses | violated at (kg) | "
               "max peak torque (N m) | notes |", "|---|---|---|---|---|---|---|---|"]

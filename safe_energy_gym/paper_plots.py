@@ -114,14 +114,14 @@ def _rows_of(results, figure, constraint, controller, feedback):
 
 def figure_size(n_rows: int, n_cols: int) -> tuple[float, float]:
     """figsize (in) of a grid; the PNG is exactly figsize * DPI pixels (no tight bbox)."""
-    return (0.6 + 3.0 * n_cols, 0.8 + 1.9 * n_rows)
+    return (0.6 + 3.0 * n_cols, 1.0 + 1.9 * n_rows)
 
 
 def _grid(n_rows: int, n_cols: int):
     plt = _plt()
     w, h = figure_size(n_rows, n_cols)
     fig, axes = plt.subplots(n_rows, n_cols, figsize=(w, h), dpi=DPI, squeeze=False, sharex=True)
-    fig.subplots_adjust(left=0.6 / w + 0.02, right=0.99, bottom=0.45 / h, top=1.0 - 0.55 / h, hspace=0.42,
+    fig.subplots_adjust(left=0.6 / w + 0.02, right=0.99, bottom=0.45 / h, top=1.0 - 0.75 / h, hspace=0.42,
                         wspace=0.3)
     return plt, fig, axes, (int(round(w * DPI)), int(round(h * DPI)))
 
@@ -131,12 +131,31 @@ def _finish(plt, fig, axes, title: str, path: str):
         ax.set_xlabel("t (s)", fontsize=8)
     for ax in axes.flat:
         ax.tick_params(labelsize=7)
+    h_in = fig.get_size_inches()[1]
     handles, labels = axes[0][0].get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labels, loc="upper right", fontsize=7, ncol=len(handles), frameon=False)
-    fig.suptitle(title, fontsize=9, x=0.01, ha="left")
-    fig.savefig(path, dpi=DPI)
+        fig.legend(handles, labels, loc="upper right", bbox_to_anchor=(0.99, 1.0 - 0.26 / h_in), fontsize=7,
+                   ncol=len(handles), frameon=False)
+    fig.suptitle(title, fontsize=9, x=0.01, y=1.0 - 0.06 / h_in, ha="left", va="top")
+    _save(fig, path)
     plt.close(fig)
+
+
+def _save(fig, path: str) -> None:
+    """Save as PNG with a 64-colour palette (3-4x smaller, same pixels size); plain PNG without Pillow."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=DPI, format="png")
+    try:
+        from PIL import Image
+    except ImportError:  # pragma: no cover - Pillow comes with matplotlib
+        with open(path, "wb") as fh:
+            fh.write(buf.getvalue())
+        return
+    buf.seek(0)
+    img = Image.open(buf).convert("RGB")
+    img.quantize(colors=64, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(path, optimize=True)
 
 
 def plot_fig2(results, controller: str, feedbacks, path: str, u_max: float) -> tuple[int, int]:

@@ -171,7 +171,7 @@ class Setup:
 
 def quick_setup() -> Setup:
     """``--quick``: one mass (1 kg), shortened durations (a smoke test, not the paper's figures)."""
-    return Setup(masses=(1.0,), pend_duration=1.0, arm_pos_duration=0.1, arm_vel_duration=0.15,
+    return Setup(masses=(1.0,), pend_duration=1.0, arm_pos_duration=0.2, arm_vel_duration=0.15,
                  wall_cap_s=20.0, quick=True)
 
 
@@ -570,15 +570,14 @@ def simulate_continuous(sys: _System, setup: Setup) -> tuple[_Trace, dict]:
                 info.update(status=f"diverged at t = {solver.t:.4g} s", violation=True, t_violation=solver.t)
                 return tr, info
             hev = sys.h(tuple(y))[1]
-            if hev <= 0.0:
+            if hev <= 0.0 and not info["violation"]:
                 dense = solver.dense_output()
                 ta, tb = solver.t_old, solver.t
                 try:
                     tc = brentq(lambda s, dense=dense: sys.h(tuple(dense(s)))[1], ta, tb, xtol=1e-12)
                 except ValueError:
                     tc = tb
-                if not info["violation"]:
-                    info.update(violation=True, t_violation=float(tc))
+                info.update(violation=True, t_violation=float(tc))
                 if sys.stop_on_violation:
                     yc = dense(tc)
                     tr.t.append(float(tc))
@@ -639,10 +638,6 @@ def execute(run: RunSpec, setup: Setup) -> dict:
     min_h = float(np.min(h_finite)) if h_finite.size else math.nan
     final_err = float(err[-1]) if err.size and math.isfinite(err[-1]) else None
     t_end = float(t[-1]) if t.size else 0.0
-    stats = None
-    if sys.filter is not None and hasattr(sys.filter, "stats"):
-        uncert = getattr(sys.filter, "total_uncertified", None)
-        stats = {"uncertified_ticks": uncert}
     u_inf = np.nanmax(np.abs(u), axis=1) if u.size else np.zeros(0)
     td, (hd, ed) = _decimate(t, [h, err])
     # a second decimation keyed on the torque keeps its spikes visible
@@ -666,8 +661,14 @@ def execute(run: RunSpec, setup: Setup) -> dict:
         "status": info["status"],
         "wall_s": round(wall, 3),
     }
-    if stats is not None:
-        metrics["uncertified_ticks"] = stats["uncertified_ticks"]
+    # the filter's own bookkeeping: ticks it could not certify; the pendulum filter's check of its
+    # recursive-feasibility conditions for (tick, actuator limit, mass range)
+    flt = sys.filter
+    metrics["uncertified_ticks"] = (getattr(flt, "total_uncertified", None)
+                                    if flt is not None and run.feedback else None)
+    guarantee = getattr(flt, "guarantee", None)
+    metrics["filter_config_certified"] = (bool(guarantee.get("certified_config"))
+                                          if isinstance(guarantee, dict) else None)
     if "nfev" in info:
         metrics["rhs_evals"] = info["nfev"]
     return {

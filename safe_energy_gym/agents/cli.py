@@ -78,8 +78,7 @@ def resolve_config(args: argparse.Namespace):
     constraint = given.pop("constraint", "position")
     if constraint not in CONSTRAINTS:
         raise CLIError(f"--constraint: got {constraint!r}; expected one of {', '.join(CONSTRAINTS)}.")
-    extra = {k: given.pop(k) for k in ("checkpoint_every",) if k in given}
-    return make_config(env=env, constraint=constraint, timesteps=args.timesteps, **given, **extra)
+    return make_config(env=env, constraint=constraint, timesteps=args.timesteps, **given)
 
 
 def run_cli(args: argparse.Namespace) -> int:

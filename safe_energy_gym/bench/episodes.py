@@ -70,7 +70,8 @@ def run_episode(env: gym.Env, policy, *, seed: int, mass, steps: int) -> Episode
     fb = 0
     k = 0
     diverged = False
-    for k in range(1, steps + 1):
+    for _ in range(steps):
+        k += 1
         try:
             _, _, term, trunc, info = env.step(policy(base))
         except NonFiniteStateError:

@@ -106,6 +106,16 @@ class SampledArmFilter(SafetyFilter):
         self.not_converged = 0  # ticks where the cutting planes did not converge (counted, uncertified)
         self.infeasible = 0  # ticks with no admissible torque (counted, uncertified)
         self.reset()
+        self.guarantee = {
+            "certified_config": False,  # see "what is NOT proven" in the module docstring
+            "a_b": a_b,
+            "tick_dt": self.dt,
+            "u_max": self.U,
+            "mass_range": spec.mass_range,
+            "initial_set": "every face: |v toward it| <= sqrt(2 a_b (d - eps_d)); x_e_dot <= v_d - eps_v",
+            "proven": "exact worst case over the mass box of every face acceleration; rigorous cuts",
+            "heuristic": "within-tick drift margin, identification error margin, braking authority a_b",
+        }
 
     def reset(self) -> None:
         self.box = self.box0  # (m1_lo, m1_hi, m2_lo, m2_hi) kg

@@ -50,3 +50,21 @@ def test_evaluate_rejects_an_unknown_filter(cli, energy_run):
     assert res.rc == 2
     assert len(res.err.strip().splitlines()) == 1
     assert "energy" in res.err and "model-based" in res.err
+
+
+def test_video_is_a_gif_or_a_clear_message(cli, energy_run, tmp_path):
+    import importlib.util
+
+    out = tmp_path / "video"
+    common = ("evaluate", energy_run[0], "--masses", 1, "--episodes", 1, "--filters", "energy", "--no-plots",
+              "--out", out, "--video")
+    res = cli(*common)
+    assert res.rc == 0, res
+    assert (out / "video_energy_1kg.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    res = cli(*common, "--video-format", "mp4")
+    assert res.rc == 0, res
+    if importlib.util.find_spec("imageio_ffmpeg") is None:
+        assert "video skipped" in res.err and "pip install imageio-ffmpeg" in res.err
+        assert not (out / "video_energy_1kg.mp4").exists()
+    else:
+        assert (out / "video_energy_1kg.mp4").stat().st_size > 0
