@@ -237,7 +237,10 @@ def reproduce(out: str, setup: Setup | None = None, figures=FIGURES, jobs: int |
     for fig in figures:
         tables[fig] = make_table(fig, results, setup)
         write_table(tables[fig], os.path.join(out, TABLE_FILES[fig]))
-    checks = constants_check(setup)
+    systems = {"pendulum"} if "fig2" in figures else set()
+    if {"fig3", "fig4"} & set(figures):
+        systems.add("arm")
+    checks = [c for c in constants_check(setup) if c["system"] in systems]
     summary = {
         "command": "safe-energy-gym reproduce" + (" --quick" if setup.quick else ""),
         "quick": setup.quick,
@@ -479,9 +482,10 @@ def findings(summary: dict) -> list[str]:
             s += (f" ({where(nvs)}; the filter reported uncertified ticks in {len(unc)} of these: it knows it "
                   f"cannot certify them)")
         s += f", peak torque {peaks:.3g} N m (limit respected: {'yes' if not overs else 'no'})."
-        if any(r.get("filter_config_certified") is False for r in gs):
-            s += (" At this rate the pendulum filter's own check of its guarantee's conditions fails "
-                  "(`guarantee['certified_config']` is False).")
+        figs = sorted({r["figure"] for r in gs if r.get("filter_config_certified") is False})
+        if figs:
+            s += (f" The filter itself declares its guarantee's conditions unmet (`guarantee['certified_config']` "
+                  f"False) at this rate for {', '.join(figs)}.")
         out.append(s)
     bad = [c for c in summary.get("constants_check", []) if not c["ok"]]
     if bad:

@@ -31,11 +31,7 @@ EXPECTED_GRIDS = {
 @pytest.fixture(scope="module")
 def quick_out(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("reproduce")
-    # Dispatch through cli.main, restricted to the sub-command under test so that this test does not
-    # depend on the other sub-commands' modules (train/evaluate) being importable.
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(cli, "COMMANDS", {"reproduce": cli.COMMANDS["reproduce"]})
-        rc = cli.main(["reproduce", "--quick", "--out", str(out)])
+    rc = cli.main(["reproduce", "--quick", "--out", str(out)])
     assert rc == 0
     return out
 
@@ -107,8 +103,7 @@ def test_table_json_has_the_required_columns_and_parameter_header(quick_out):
     assert "Where each formulation holds" in report and "constants against the masses" in report
 
 
-def test_reproduce_rejects_an_unknown_figure_with_exit_code_2(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "COMMANDS", {"reproduce": cli.COMMANDS["reproduce"]})
+def test_reproduce_rejects_an_unknown_figure_with_exit_code_2(tmp_path, capsys):
     rc = cli.main(["reproduce", "--quick", "--only", "fig9", "--out", str(tmp_path)])
     assert rc == 2
     err = capsys.readouterr().err
