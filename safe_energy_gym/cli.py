@@ -35,6 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--n-random", type=int, default=None,
                    help="random log-uniform masses per cell besides the grid 0.1, 0.3, 1, 3, 10 kg (default 20)")
     g.add_argument("--steps", type=int, default=None, help="agent steps per episode (default 100)")
+    g.add_argument("--envs", default=None, help="comma-separated env ids (default: both)")
+    g.add_argument("--constraints", default=None, help="comma-separated: position,velocity (default: both)")
     g.add_argument("--filters", default=None,
                    help="comma-separated subset of: " + ", ".join(_filter_labels()))
 
@@ -62,7 +64,19 @@ def run_cli(args: argparse.Namespace) -> int:
         v = getattr(args, name)
         if v is not None and v < (0 if name == "n_random" else 1):
             raise CLIError(f"--{name.replace('_', '-')}: got {v}; expected a {'non-negative' if name == 'n_random' else 'positive'} integer.")
-    safety = {"n_random": args.n_random, "steps": args.steps, "filters": filters}
+    env_ids = constraints = None
+    if args.envs:
+        from .bench.episodes import ENV_IDS
+
+        env_ids = [e.strip() for e in args.envs.split(",") if e.strip()]
+        if any(e not in ENV_IDS for e in env_ids):
+            raise CLIError(f"--envs: got {env_ids}; expected a comma-separated subset of {list(ENV_IDS)}.")
+    if args.constraints:
+        constraints = [c.strip() for c in args.constraints.split(",") if c.strip()]
+        if any(c not in ("position", "velocity") for c in constraints):
+            raise CLIError(f"--constraints: got {constraints}; expected position and/or velocity.")
+    safety = {"n_random": args.n_random, "steps": args.steps, "filters": filters, "env_ids": env_ids,
+              "constraints": constraints}
     records = run_bench(args.which, args.out, quick=args.quick, progress=progress, safety=safety)
     for r in records:
         if not r["name"].startswith("safety/"):

@@ -61,7 +61,8 @@ class SampledArmFilter(SafetyFilter):
         spec: SafetySpec,
         backend: str = "closed-form",
         a_b: float = 3.0,
-        lam: float = 1.0,
+        lam: float = 0.05,
+        h_smooth: float = 0.02,
         eps_d: float = 1e-4,
         eps_v: float = 1e-4,
         drift: float = 0.3,
@@ -75,6 +76,9 @@ class SampledArmFilter(SafetyFilter):
         if a_b <= 0 or not 0 < lam <= 1:
             raise InvalidParameterError(f"a_b={a_b}, lam={lam}: expected a_b > 0 and 0 < lam <= 1.")
         self.a_b, self.lam, self.eps_d, self.eps_v = a_b, lam, eps_d, eps_v
+        if not h_smooth > 0.0:
+            raise InvalidParameterError(f"h_smooth={h_smooth}: expected a positive distance (m).")
+        self.h_smooth = h_smooth
         self.drift, self.identify, self.max_exchange = drift, identify, max_exchange
         self.lam_v = lam_v
         self.dt = spec.tick_dt
@@ -209,7 +213,7 @@ class SampledArmFilter(SafetyFilter):
 
     # ---------------------------------------------------------------- face machinery
     def _a_star(self, d0: float, v0: float) -> float:
-        return max_face_acceleration(d0, v0, self.dt, self.a_b, self.eps_d, self.lam)
+        return max_face_acceleration(d0, v0, self.dt, self.a_b, self.eps_d, self.lam, self.h_smooth)
 
     def _phi(self, q1, q2, w1, w2):
         lv, g = self.l, self.g

@@ -25,7 +25,7 @@ Then d(t) >= d0 - v0 t - A t^2/2 and v(t) <= v0 + A t on the tick, for the true 
 admits T only if, with these worst-case bounds,
 
     (i)  d(t) >= eps_d on the whole tick (no crossing inside the tick),
-    (ii) h_s(end of tick) >= (1 - lam) h_s(now).                                             (S3)
+    (ii) h_s(end of tick) >= (1 - lam_eff) h_s(now),  lam_eff = min(1, lam + h_s / h_smooth).   (S3)
 
 Both are monotone in A and A is increasing in T (checked: w_lo > g w_hi dt^2 / 2), so each face gives a
 closed-form upper bound on sigma*T: the admissible set is an interval [T_lo, T_hi] and the filter
@@ -56,7 +56,7 @@ import math
 
 from ..errors import InvalidParameterError
 from .base import SafetyFilter
-from .braking import max_face_acceleration
+from .braking import decay_target, max_face_acceleration
 from .constraints import PositionLimits, VelocityLimit
 from .spec import SafetySpec
 
@@ -65,7 +65,8 @@ class SampledPendulumFilter(SafetyFilter):
     """Sampled-data filter for :class:`~safe_energy_gym.models.Pendulum` (see module docstring).
 
     spec: the robot (tick_dt s, u_max N m, mass_range kg). kappa in (0, 1): share of the braking
-    authority used by the barrier. lam in (0, 1]: discrete decay rate of (S3). eps_d (rad), eps_v (rad/s):
+    authority used by the barrier. lam in (0, 1], h_smooth (rad): decay rate of (S3) near the limit and
+    the distance over which it rises to 1 (no restriction far from the limit). eps_d (rad), eps_v (rad/s):
     margins to the limit. identify: narrow the mass interval online.
     """
 
@@ -76,7 +77,8 @@ class SampledPendulumFilter(SafetyFilter):
         spec: SafetySpec,
         backend: str = "closed-form",
         kappa: float = 0.9,
-        lam: float = 1.0,
+        lam: float = 0.05,
+        h_smooth: float = 0.1,
         eps_d: float = 1e-5,
         eps_v: float = 1e-6,
         identify: bool = True,
@@ -87,6 +89,9 @@ class SampledPendulumFilter(SafetyFilter):
         if not 0.0 < kappa < 1.0 or not 0.0 < lam <= 1.0:
             raise InvalidParameterError(f"kappa={kappa}, lam={lam}: expected 0 < kappa < 1 and 0 < lam <= 1.")
         self.kappa, self.lam, self.eps_d, self.eps_v, self.identify = kappa, lam, eps_d, eps_v, identify
+        if not h_smooth > 0.0:
+            raise InvalidParameterError(f"h_smooth={h_smooth}: expected a positive distance (rad).")
+        self.h_smooth = h_smooth
         self.dt = spec.tick_dt
         self.U = spec.u_max[0]
         self.gl = spec.model.g / spec.model.length
@@ -201,7 +206,7 @@ class SampledPendulumFilter(SafetyFilter):
 
     def _face_a_star(self, d0: float, v0: float) -> float:
         """Largest worst-case face acceleration A (rad/s^2) satisfying (S3) (i) and (ii)."""
-        return max_face_acceleration(d0, v0, self.dt, self.a_b, self.eps_d, self.lam)
+        return max_face_acceleration(d0, v0, self.dt, self.a_b, self.eps_d, self.lam, self.h_smooth)
 
     def _interval(self, th: float, om: float) -> tuple[float, float]:
         """Admissible torque interval [T_lo, T_hi] (N m) before the actuator box."""
@@ -224,11 +229,16 @@ class SampledPendulumFilter(SafetyFilter):
         # acceleration |theta_ddot| <= U w_hi + g/L is used for every face), so nothing to project.
         vv = (om if om > 0.0 else -om) + self._a_abs_dt
         if self.position:
-            d = self.upper - th
-            if th - self.lower < d:
-                d = th - self.lower
-            # h_end >= (1 - lam) h0 holds for every torque if lam (d - eps) - vv dt >= vv^2 / (2 a_b)
-            fast = self.lam * (d - self.eps_d) - vv * self.dt >= vv * vv * self._inv_2ab
+            # per face: h_end >= d - eps - vv dt - vv^2 / (2 a_b) for every torque; compare with the
+            # (S3) target computed from this tick's h_s
+            inv = self._inv_2ab
+            drop = vv * self.dt + vv * vv * inv
+            fast = True
+            for d, v in ((self.upper - th, om), (th - self.lower, -om)):
+                h0 = d - self.eps_d - (v * v * inv if v > 0.0 else 0.0)
+                if d - self.eps_d - drop < decay_target(h0, self.lam, self.h_smooth):
+                    fast = False
+                    break
         else:
             fast = om + self._a_abs_dt <= self.v_max - self.eps_v
         if fast:
