@@ -11,14 +11,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
-import safe_energy_gym.cli as sg_cli
+from agent_support import train_argv
 
-#: tiny training budgets (env steps, summed over envs)
-TRAIN_STEPS = 2048
-RESUME_STEPS = 1024
-N_ENVS = 2
-SAFETY_TAGS = ("safety/violations", "safety/cost_rate", "safety/intervention_rate", "safety/h_min",
-               "safety/fallbacks", "safety/uncertified")
+import safe_energy_gym.cli as sg_cli
 
 
 class CLIResult:
@@ -40,11 +35,6 @@ def cli(capsys):
         return CLIResult(rc, cap.out, cap.err)
 
     return run
-
-
-def train_argv(out, safety: str = "energy", steps: int = TRAIN_STEPS, *extra) -> list:
-    return ["train", "--env", "pendulum", "--safety", safety, "--timesteps", steps, "--n-envs", N_ENVS,
-            "--seed", 0, "--out", out, "--no-progress", *extra]
 
 
 @pytest.fixture(scope="module")

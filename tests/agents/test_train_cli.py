@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
-from conftest import N_ENVS, RESUME_STEPS, SAFETY_TAGS, TRAIN_STEPS, train_argv
+from agent_support import N_ENVS, RESUME_STEPS, SAFETY_TAGS, TRAIN_STEPS, train_argv
 
 
 def _scalars(run_dir):
