@@ -92,6 +92,8 @@ class SampledPendulumFilter(SafetyFilter):
         if not h_smooth > 0.0:
             raise InvalidParameterError(f"h_smooth={h_smooth}: expected a positive distance (rad).")
         self.h_smooth = h_smooth
+        # the largest (S3) target (1 - lam_eff) h0 over h0 (used by free_ticks)
+        self._target_max = (1.0 - lam) ** 2 * h_smooth / 4.0 if math.isfinite(h_smooth) else math.inf
         self.dt = spec.tick_dt
         self.U = spec.u_max[0]
         self.gl = spec.model.g / spec.model.length
@@ -255,6 +257,42 @@ class SampledPendulumFilter(SafetyFilter):
             self._last = (u_ref, out)
             return out
         return self._project_slow(th, om, t_ref)
+
+    def free_ticks(self, q, dq, u_ref, n: int) -> int:
+        """n if the reference torque, clipped to the actuator box, is admissible at each of the next n
+        ticks whatever the state does meanwhile (the env may then skip calling :meth:`filter_tick`;
+        the ticks are accounted here), else 0.
+
+        Over n ticks |theta_ddot| <= A = U w_hi + g/L for any torque, so every state reached has
+        d >= d0 - |v0| T - A T^2 / 2 and |v| <= |v0| + A T (T = n dt); if the fast-path condition of
+        :meth:`filter_tick` holds for that worst state (with the largest (S3) target,
+        (1 - lam)^2 h_smooth / 4), every torque is admissible at every one of those ticks.
+        """
+        th, om, t_ref = q[0], dq[0], u_ref[0]
+        dt = self.dt
+        a_abs = self._a_abs_dt / dt
+        horizon = n * dt
+        av = om if om > 0.0 else -om
+        vv = av + a_abs * (horizon + dt)
+        if self.position:
+            d = min(self.upper - th, th - self.lower) - av * horizon - 0.5 * a_abs * horizon * horizon
+            ok = d - self.eps_d - vv * dt - vv * vv * self._inv_2ab >= self._target_max
+        else:
+            ok = om + a_abs * (horizon + dt) <= self.v_max - self.eps_v
+        if not ok:
+            return 0
+        U = self.U
+        t = t_ref if -U <= t_ref <= U else (U if t_ref > U else -U)
+        st = self.stats
+        st.ticks += n
+        if t != t_ref:
+            st.intervened += n
+        a = t if t >= 0.0 else -t
+        if a > st.peak_torque:
+            st.peak_torque = a
+        self._last = (u_ref, (t,))
+        self._prev = None  # identification uses consecutive ticks only: restart after the skipped ones
+        return n
 
     def _project_slow(self, th: float, om: float, t_ref: float) -> tuple[float, ...]:
         U = self.U

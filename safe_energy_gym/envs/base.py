@@ -160,6 +160,7 @@ class RobotEnv(gym.Env):
 
         self._filter = None
         self._filter_tick = None
+        self._filter_free = None  # optional filter.free_ticks(q, dq, u_ref, n) -> ticks it need not see
         # Episode state (Python floats); valid after reset().
         self._qs: list[float] = [0.0] * n
         self._dqs: list[float] = [0.0] * n
@@ -239,7 +240,7 @@ class RobotEnv(gym.Env):
         ``reset()``), called at every actuator tick; ``None`` removes it. ``reset()`` calls its ``reset``.
         """
         if torque_filter is None:
-            self._filter = self._filter_tick = None
+            self._filter = self._filter_tick = self._filter_free = None
             return
         tick = getattr(torque_filter, "filter_tick", None)
         if not callable(tick):
@@ -252,6 +253,8 @@ class RobotEnv(gym.Env):
             raise InvalidParameterError("set_torque_filter: the filter's `reset` attribute must be callable.")
         self._filter = torque_filter
         self._filter_tick = tick
+        free = getattr(torque_filter, "free_ticks", None)
+        self._filter_free = free if callable(free) else None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode. ``options``: ``"mass"`` (kg; a scalar for every link, or one per link),

@@ -136,8 +136,13 @@ class PendulumEnv(RobotEnv):
         viol = 0
         sat = 0
         u = u_ref[0]
-        for _ in range(self.ticks_per_step):
-            if filt is not None:
+        # A filter may certify the held reference for the whole step at once (free_ticks); it then
+        # accounts those ticks itself and the loop skips calling it.
+        free = 0
+        if filt is not None and self._filter_free is not None:
+            free = self._filter_free([th], [w], u_ref, self.ticks_per_step)
+        for tick in range(self.ticks_per_step):
+            if filt is not None and tick >= free:
                 out = filt([th], [w], u_ref)
                 try:
                     (u,) = out

@@ -230,3 +230,31 @@ def test_arm_certified_ticks_keep_every_face_budget_for_masses_across_the_box():
                 assert dk - f.eps_d - max(vk, 0.0) ** 2 / (2 * f.a_b) >= -1e-7, (p, v, m, k, sig)
         f.pop_stats()
     assert n_cert > 100
+
+
+def test_free_ticks_only_skips_ticks_where_the_filter_would_not_intervene():
+    """When the pendulum filter certifies a whole step at once (free_ticks), the env skips calling it.
+    Check independently: along the true trajectory of that step (fine RK4, masses across the range),
+    a fresh filter with the same mass interval would have passed the reference through at every tick."""
+    spec = SafetySpec(Pendulum(), PositionLimits((-math.pi / 2,), (math.pi / 2,)), (0.1, 10.0), 1e-3, (200.0,))
+    rng = np.random.default_rng(3)
+    n_free = 0
+    for _ in range(300):
+        m = float(np.exp(rng.uniform(np.log(0.1), np.log(10.0))))
+        f = make_filter("sampled", spec)
+        w = 1.0 / m
+        f._set_interval(w * rng.uniform(0.5, 1.0), w * rng.uniform(1.0, 2.0))  # an interval holding 1/m
+        th, om = rng.uniform(-1.5, 1.5), rng.uniform(-3.0, 3.0)
+        t_ref = float(rng.uniform(-250.0, 250.0))
+        if f.free_ticks([th], [om], (t_ref,), 20) != 20:
+            continue
+        n_free += 1
+        T = min(max(t_ref, -200.0), 200.0)
+        check = make_filter("sampled", spec, identify=False)
+        check._set_interval(f.w_lo, f.w_hi)
+        for _ in range(20):
+            assert check.filter_tick([th], [om], (t_ref,)) == (T,)
+            th, om, d_min = _pendulum_tick(th, om, T, m, 1e-3, n=20)
+            assert d_min > 0.0
+        assert check.stats.uncertified == 0
+    assert n_free > 30
