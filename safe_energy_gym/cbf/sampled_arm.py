@@ -8,12 +8,21 @@ gamma = g sin(q2) + l r^T J_dot qdot, the end-effector acceleration is exactly
     w = 1 / m2,   mu = m1 / (m2 + m1 nu),
 
 (derived from D_e = J^-T D J^-1 = m2 I + m1 l^2 r r^T, the Sherman-Morrison inverse, and
-J^-T (C qdot + G) split by mass). For a face with outward normal n, a_f = n^T p_ddot is affine in u
-for fixed masses, affine in mu (so monotone in m1) for fixed m2, and along m2 it is
-P/m2 + Q/(m2 + m1 nu) + c with a single stationary point. Hence the worst case over the mass box is
-attained at one of <= 6 candidates (4 corners + one stationary point per edge m1 in {lo, hi}):
-**proven, not sampled**. The semi-infinite constraint "a_f(u, m) <= A*_f for every m in the box" is
-solved by exchange: start with the corner cuts, add the exact worst mass of the current solution, repeat.
+J^-T (C qdot + G) split by mass; checked against the forward dynamics to 1e-13). It shows the structure
+but needs J invertible, so the filter evaluates the same accelerations in joint space, valid at every
+configuration: with D = m1 A1 + m2 A2, adj D = l^2 (m1 E1 + m2 E2) and det D = l^4 m2 (m1 + m2 s^2)
+(s = sin q1), every functional L = c^T qddot + c0 (a face acceleration n^T (J qddot + J_dot qdot), or
+x_e_ddot) is
+
+    L(u, m) = (al1 m1 + al2 m2 - beta m1 m2 - gamma m2^2) / (l^2 m2 (m1 + s^2 m2)) + c0,       (A2)
+
+with al1, al2 linear in u and beta, gamma from the bias C qdot + G (E1 b1 = 0 removes the m1^2 term).
+For fixed m2, L is a Moebius function of m1 (monotone: the worst m1 is an end); for fixed m1 its
+stationary points in m2 solve (a2 m1 - a1 s^2) m2^2 - 2 a0 s^2 m2 - a0 m1 = 0. Hence the worst case over
+the mass box is one of <= 8 candidates (4 corners + <= 2 roots per edge m1 in {lo, hi}): **proven, not
+sampled**. The semi-infinite constraint "L(u, m) <= A* for every m in the box" is solved by cutting
+planes: project u_ref onto the cuts found so far (plus the torque box), add the exact row at the worst
+mass of the current point (tightened by a 1e-4 relative back-off so the loop ends), repeat.
 
 Per face the barrier is the braking budget of the pendulum formulation (a per-face kinetic-energy
 budget, eq. (S1) there): h_s = d - eps_d - v_+^2 / (2 a_b), and the tick conditions (S3) give A*_f.
