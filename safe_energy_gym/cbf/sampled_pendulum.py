@@ -34,9 +34,13 @@ clips the agent's torque into it and into [-U, U].
 Recursive feasibility (the guarantee): if h_s >= 0 at a tick and kappa satisfies
 U w_lo - g/L - e_max >= a_b (e_max: the drift term at the largest speed h_s >= 0 allows, checked at
 construction), full braking T = -sigma U makes the worst-case deceleration >= a_b, under which (S1) does
-not decrease, so (S3) holds for that face. At 1 kHz with U = 200 N m and m in [0.1, 10] kg the brake
-for one face never binds the opposite face (it is pi rad away); if both faces ever conflict, the filter
-returns the least-violating torque and reports ``certified=False``.
+not decrease, so (S3) holds for that face. The brake must not break the opposite face: one tick of any
+torque adds at most A dt = (U w_hi + g/L) dt of speed toward it, and the braking distance plus travel,
+A dt^2 + (A dt)^2 / (2 a_b), must fit in half the span (checked at construction: 0.22 rad against
+pi/2 at 1 kHz for U = 200 N m and m in [0.1, 10] kg; it fails at 200 Hz and 50 Hz, where only the
+identified interval keeps the filter feasible in practice). If both faces ever conflict, the filter
+returns the least-violating torque and reports ``certified=False``. The argument assumes the plant
+follows (59) under zero-order hold (the env's RK4 agrees with a fine reference to ~1e-8 per step).
 
 Velocity limit theta_dot <= v_d: admit T only if v0 + A(T) dt <= v_d - eps_v (v is linear in t under
 the bound, so the whole tick is covered); full braking always satisfies it since U w_lo > g/L.
@@ -123,17 +127,23 @@ class SampledPendulumFilter(SafetyFilter):
         a_b = self._braking(w_lo, w_hi)
         v_cap = math.sqrt(2.0 * a_b * self.span) if self.position else 0.0
         e_max = self.gl * (v_cap * dt + 0.5 * (self.U * w_hi + self.gl) * dt * dt)
-        ok = (
-            a_b > 0.0
-            and w_lo > k
-            and self.U * (w_lo - k) - self.gl - e_max >= a_b
-        )
+        # braking for one limit must not break the other: one tick of any torque gives at most
+        # A dt of speed toward the opposite limit, whose braking distance plus the tick's travel must
+        # fit in half the span (the opposite limit is at least that far when this one needs braking)
+        a_dt = (self.U * w_hi + self.gl) * dt
+        fling = a_dt * dt + a_dt * a_dt / (2.0 * a_b) if a_b > 0.0 else math.inf
+        brake = self.U * (w_lo - k) - self.gl - e_max  # worst-case deceleration of full braking
+        if self.position:
+            ok = a_b > 0.0 and w_lo > k and brake >= a_b and fling <= 0.5 * self.span
+        else:  # the velocity limit only needs full braking to decelerate every mass
+            ok = w_lo > k and brake > 0.0
         return {
             "certified_config": bool(ok),
             "a_b": a_b,
             "tick_dt": dt,
             "u_max": self.U,
             "mass_range": self.spec.mass_range,
+            "opposite_limit_fling_rad": fling if self.position else 0.0,
             "initial_set": (
                 "|v toward each limit| <= sqrt(2 a_b (d - eps_d))" if self.position else "theta_dot <= v_d - eps_v"
             ),

@@ -258,3 +258,14 @@ def test_free_ticks_only_skips_ticks_where_the_filter_would_not_intervene():
             assert d_min > 0.0
         assert check.stats.uncertified == 0
     assert n_free > 30
+
+
+@pytest.mark.parametrize("hz,position_ok", [(1000, True), (200, False), (50, False)])
+def test_pendulum_guarantee_conditions_hold_at_1khz_and_are_reported_unmet_when_too_slow(hz, position_ok):
+    pos = SafetySpec(Pendulum(), PositionLimits((-math.pi / 2,), (math.pi / 2,)), (0.1, 10.0), 1.0 / hz, (200.0,))
+    g = make_filter("sampled", pos).guarantee
+    assert g["certified_config"] is position_ok
+    assert (g["opposite_limit_fling_rad"] <= math.pi / 2) is position_ok
+    # the paper's actuator would not do: below m g at 10 kg no torque can hold the pendulum up
+    weak = SafetySpec(Pendulum(), PositionLimits((-math.pi / 2,), (math.pi / 2,)), (0.1, 10.0), 1e-3, (90.0,))
+    assert make_filter("sampled", weak).guarantee["certified_config"] is False
