@@ -210,6 +210,8 @@ class SampledPendulumFilter(SafetyFilter):
         return t
 
     def _accel(self, t_f: float, sig_sin: float, om0: float) -> float:
+        """A(T_f) of (S2): the worst-case face acceleration (rad/s^2) under sigma*T = t_f (N m); the
+        function :meth:`_accel_bound_inv` inverts (kept for the tests that check that inverse)."""
         dt = self.dt
         gl = self.gl
         w = self.w_hi if t_f >= 0.0 else self.w_lo

@@ -269,3 +269,17 @@ def test_pendulum_guarantee_conditions_hold_at_1khz_and_are_reported_unmet_when_
     # the paper's actuator would not do: below m g at 10 kg no torque can hold the pendulum up
     weak = SafetySpec(Pendulum(), PositionLimits((-math.pi / 2,), (math.pi / 2,)), (0.1, 10.0), 1e-3, (90.0,))
     assert make_filter("sampled", weak).guarantee["certified_config"] is False
+
+
+def test_pendulum_torque_bound_is_the_exact_inverse_of_the_worst_case_acceleration():
+    """The closed-form face bound (the largest torque whose worst-case acceleration A(T) of (S2) stays
+    below A*) is exact: A(T) = A* there, and any larger torque exceeds A*."""
+    spec = SafetySpec(Pendulum(), PositionLimits((-math.pi / 2,), (math.pi / 2,)), (0.1, 10.0), 1e-3, (200.0,))
+    f = make_filter("sampled", spec)
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        f._set_interval(*sorted(rng.uniform(0.1, 10.0, 2)))
+        a_star, s, om = rng.uniform(-3000, 3000), rng.uniform(-1, 1), rng.uniform(-20, 20)
+        t = f._accel_bound_inv(a_star, s, om)
+        assert f._accel(t, s, om) == pytest.approx(a_star, rel=1e-9, abs=1e-7)
+        assert f._accel(t + 1e-6 * (1 + abs(t)), s, om) > a_star
