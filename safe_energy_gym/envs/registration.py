@@ -15,8 +15,17 @@ _ENTRY_POINTS = {
 }
 
 
+#: Gymnasium's PassiveEnvChecker is off for these ids: it marks its first reset as done before calling
+#: the env, so a first ``reset`` that raises (e.g. ``options={"mass": 0}``) leaves a ``gym.make`` env
+#: unusable (the next step raises TypeError inside the checker). The envs pass the full
+#: ``gymnasium.utils.env_checker.check_env`` in the test suite instead; ``gym.make(id,
+#: disable_env_checker=False)`` still adds the passive checker.
+DISABLE_ENV_CHECKER = True
+
+
 def register_envs() -> None:
     """Register ``safe_energy_gym/Pendulum-v0`` and ``safe_energy_gym/ArmReach-v0`` (idempotent)."""
     for env_id, entry_point in _ENTRY_POINTS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS)
+            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS,
+                         disable_env_checker=DISABLE_ENV_CHECKER)
