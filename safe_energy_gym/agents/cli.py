@@ -4,6 +4,8 @@ Examples::
 
     safe-energy-gym train --env pendulum --safety energy --out runs/pendulum
     safe-energy-gym train --out runs/pendulum --resume --timesteps 50000
+
+The run folder is locked for the whole command (a second ``train`` of it exits with code 2).
 """
 
 from __future__ import annotations
@@ -34,7 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="run folder: model.zip, config.json, vecnormalize.pkl, "
                                                 "train_summary.json, tb/ (TensorBoard), monitor/")
     p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out (its model, statistics and config)")
+                   help="continue the run in --out (its model, statistics and config; the whole folder is checked "
+                        "before anything is written). A run folder is trusted code: vecnormalize.pkl is a pickle "
+                        "and model.zip is loaded by SB3; resume only folders you made or trust")
     p.add_argument("--device", default=None, metavar="{" + ",".join(DEVICES) + "}", help="torch device (default: cpu)")
     p.add_argument("--checkpoint-every", type=int, default=None,
                    help="env steps between atomic checkpoints into --out (0: only at the end; default 25000)")
@@ -60,7 +64,7 @@ def resolve_config(args: argparse.Namespace):
         given["mass_range"] = tuple(given["mass_range"])
     if args.resume:
         check_out_dir_for_training(args.out, resume=True)
-        saved = load_config(args.out)
+        saved = load_config(args.out, "train --resume")
         for key, value in given.items():
             if key in ("seed", "device", "checkpoint_every"):
                 continue
@@ -82,16 +86,21 @@ def resolve_config(args: argparse.Namespace):
 
 
 def run_cli(args: argparse.Namespace) -> int:
-    from .storage import check_out_dir_for_training
+    from .storage import check_out_dir_for_training, lock_run_dir
     from .train import train
-
-    check_out_dir_for_training(args.out, resume=args.resume)
-    config = resolve_config(args)
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
-    s = train(config, args.out, resume=args.resume, progress_bar=not args.no_progress, verbose=args.verbose, log=log)
+    check_out_dir_for_training(args.out, resume=args.resume)
+    if args.resume:  # the lock covers reading the saved config too
+        with lock_run_dir(args.out, exclusive=True, what="train --resume"):
+            config = resolve_config(args)
+            s = train(config, args.out, resume=True, progress_bar=not args.no_progress, verbose=args.verbose,
+                      log=log)
+    else:
+        config = resolve_config(args)
+        s = train(config, args.out, resume=False, progress_bar=not args.no_progress, verbose=args.verbose, log=log)
     rate = s["steps_per_s_this_run"]
     ret = s["mean_return_last100"]
     print(f"trained {s['timesteps_this_run']} steps (total {s['timesteps_total']}) in {s['wall_s_this_run']:.1f} s"

@@ -5,7 +5,8 @@ model and observation normalization) runs one full episode from ``reset(seed=see
 options={"mass": m})``, so every filter and mass sees the same targets and initial states. A row per
 (filter, mass): mean return, episodes with a violation, violating steps (cost > 0), intervention rate
 (steps where the filter changed the torque), min h. :func:`write_results` writes ``eval.json`` and
-``eval.md``; :mod:`~safe_energy_gym.agents.plots` draws the traces.
+``eval.md`` (under an exclusive lock on that folder); :mod:`~safe_energy_gym.agents.plots` draws the
+traces.
 """
 
 from __future__ import annotations
@@ -21,10 +22,15 @@ from ..errors import InvalidParameterError
 from .config import SAFETY_CHOICES, TrainConfig
 from .envs import make_env
 from .storage import (
-    MODEL,
+    VECNORMALIZE,
+    RunDirError,
     check_run_dir,
+    env_spaces,
     load_config,
+    load_model,
     load_vecnormalize,
+    lock_run_dir,
+    make_dirs,
     write_json_atomic,
     write_text_atomic,
 )
@@ -67,16 +73,35 @@ class Agent:
 
 
 def load_agent(run_dir, device: str = "cpu") -> Agent:
-    """Load ``model.zip``, ``config.json`` and ``vecnormalize.pkl`` from a ``train`` run folder."""
+    """Load ``model.zip``, ``config.json`` and ``vecnormalize.pkl`` from a ``train`` run folder.
+
+    Each file is checked (:class:`~safe_energy_gym.agents.storage.RunDirError` naming the damaged one);
+    the folder is read under a shared lock (a ``train`` of it in progress is a ``RunDirBusyError``). A run
+    folder is trusted code: ``vecnormalize.pkl`` is a pickle and SB3 unpickles parts of ``model.zip``.
+    """
     from .deps import import_sb3
 
     run_dir = check_run_dir(run_dir)
-    config = load_config(run_dir)
-    import_sb3(config.torch_threads)
-    from stable_baselines3 import PPO
+    with lock_run_dir(run_dir, exclusive=False, what="evaluate"):
+        config = load_config(run_dir, "evaluate")
+        import_sb3(config.torch_threads)
+        _check_device(device)
+        spaces = env_spaces(config)
+        model = load_model(run_dir, "evaluate", device=device, spaces=spaces)
+        obs_norm = load_vecnormalize(run_dir, "evaluate", observation_space=spaces[0])
+        if obs_norm is None and config.normalize_obs:
+            raise RunDirError(f"evaluate: {run_dir} holds no {VECNORMALIZE}, but the agent was trained on "
+                              "normalized observations; restore it from a copy of the run folder.")
+    return Agent(config=config, model=model, obs_norm=obs_norm, run_dir=run_dir)
 
-    model = PPO.load(run_dir / MODEL, device=device)
-    return Agent(config=config, model=model, obs_norm=load_vecnormalize(run_dir), run_dir=run_dir)
+
+def _check_device(device) -> None:
+    import torch
+
+    try:
+        torch.device(device)
+    except (RuntimeError, TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"--device: got {device!r}; expected cpu, cuda, cuda:N or auto.") from exc
 
 
 def run_episode(agent: Agent, env, mass: float, seed: int, deterministic: bool = True, frames: list | None = None):
@@ -214,7 +239,7 @@ def format_table(rows) -> str:
 def write_results(result: dict, out) -> list[Path]:
     """Write ``eval.json`` and ``eval.md`` into ``out``; return their paths."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    make_dirs(out)
     data = {k: v for k, v in result.items() if k != "traces"}
     cfg = result["config"]
     md = (f"# Evaluation of {result['run_dir']}\n\n"
@@ -224,6 +249,7 @@ def write_results(result: dict, out) -> list[Path]:
           "Violation steps: agent steps (1/50 s) with h <= 0 at any actuator tick; min h: the lowest constraint "
           "value seen (h <= 0 is outside the limit).\n\n" + format_table(result["rows"]) + "\n")
     paths = [out / "eval.json", out / "eval.md"]
-    write_json_atomic(paths[0], data)
-    write_text_atomic(paths[1], md)
+    with lock_run_dir(out, exclusive=True, what="evaluate --out"):
+        write_json_atomic(paths[0], data)
+        write_text_atomic(paths[1], md)
     return paths

@@ -8,6 +8,7 @@ Example::
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -15,9 +16,18 @@ from .config import BACKENDS, SAFETY_CHOICES
 from .evaluate import DEFAULT_EPISODES, DEFAULT_FILTERS, DEFAULT_MASSES, DEFAULT_SEED
 from .video import FORMATS
 
+#: ``evaluate --help`` epilog: what loading a run folder means.
+TRUST_NOTE = ("A run folder is trusted code: vecnormalize.pkl is a Python pickle and model.zip is loaded by "
+              "stable-baselines3 (which unpickles parts of it), so loading them can run code; evaluate only run "
+              "folders you made or trust. DIR is read under a shared lock and --out written under an exclusive "
+              "one: while a `train` of DIR runs, or another `evaluate` writes into the same --out, this exits "
+              "with code 2.")
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dir", metavar="DIR", help="the --out folder of a `safe-energy-gym train` run")
+    p.epilog = TRUST_NOTE
+    p.add_argument("run_dir", metavar="DIR", help="the --out folder of a `safe-energy-gym train` run (trusted code: "
+                                                  "see below)")
     p.add_argument("--masses", type=float, nargs="+", default=list(DEFAULT_MASSES), metavar="KG",
                    help=f"fixed masses to evaluate at (default: {' '.join(f'{m:g}' for m in DEFAULT_MASSES)})")
     p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help=f"episodes per mass (default: {DEFAULT_EPISODES})")
@@ -40,27 +50,54 @@ def _note(msg: str) -> None:
 
 
 def run_cli(args: argparse.Namespace) -> int:
+    import contextlib
+
     from ..cli import CLIError
     from .config import BACKENDS as _B
-    from .deps import MissingDependencyError
-    from .evaluate import _check_grid, evaluate, format_row, load_agent, write_results
-    from .storage import check_run_dir
+    from .evaluate import _check_grid
+    from .storage import (
+        check_can_create,
+        check_run_dir,
+        check_writable,
+        lock_run_dir,
+        make_dirs,
+        remove_created_dirs,
+    )
 
     run_dir = check_run_dir(args.run_dir)
     _check_grid(args.masses, args.episodes, args.filters)
     if args.backend is not None and args.backend not in _B:
         raise CLIError(f"--backend: got {args.backend!r}; expected one of {', '.join(_B)}.")
     out = Path(args.out) if args.out else run_dir
-    if out.exists() and not out.is_dir():
-        raise CLIError(f"--out: {out} is an existing file; expected a folder. Choose another --out.")
-    agent = load_agent(run_dir, device=args.device)
+    check_can_create(out)
+    same = out.exists() and os.path.samefile(out, run_dir)
+    created = None
+    try:
+        with contextlib.ExitStack() as locks:
+            # the run is read under a shared lock (exclusive when the eval files go into it) for the whole command
+            locks.enter_context(lock_run_dir(run_dir, exclusive=same, what="evaluate"))
+            from .evaluate import load_agent
+
+            agent = load_agent(run_dir, device=args.device)  # every file checked before anything is written
+            if not same:
+                created = make_dirs(out)
+                locks.enter_context(lock_run_dir(out, exclusive=True, what="evaluate --out"))
+            check_writable(out)
+            return _evaluate_locked(args, run_dir, out, agent)
+    except BaseException:
+        remove_created_dirs(out, created)  # only if still empty
+        raise
+
+
+def _evaluate_locked(args: argparse.Namespace, run_dir: Path, out: Path, agent) -> int:
+    from .deps import MissingDependencyError
+    from .evaluate import evaluate, format_row, format_table, write_results
+
     _note(f"evaluating {run_dir} ({agent.config.env_id}, {agent.config.constraint}, trained with "
           f"{agent.config.safety}) over masses {args.masses} x {args.episodes} episodes, filters {args.filters}")
     result = evaluate(run_dir, args.masses, args.episodes, args.filters, seed=args.seed, backend=args.backend,
                       deterministic=not args.stochastic, agent=agent,
                       progress=lambda r: _note("  " + " | ".join(format_row(r))))
-    from .evaluate import format_table
-
     print(format_table(result["rows"]))
     written = write_results(result, out)
     if not args.no_plots:

@@ -5,18 +5,36 @@ Files: ``model.zip`` (SB3 PPO), ``config.json`` (the full :class:`TrainConfig`),
 ``tb/`` (TensorBoard) and ``monitor/`` (one SB3 Monitor CSV per env, with the cost per episode).
 Every file is written to a temporary file in the same folder, then ``os.replace``-d over the old one, so
 a crash never leaves a half-written file.
+
+Reliability: :func:`lock_run_dir` takes an exclusive lock on the folder itself (``flock`` on the
+directory: no lock file, so nothing stale is left by a killed process; the kernel drops the lock when the
+holder exits) for the whole ``train`` command, and for ``evaluate`` while it reads the run (shared) and
+writes into its ``--out`` (exclusive); a second process gets a :class:`RunDirBusyError`.
+:func:`load_run` reads and checks a whole run folder (config fully typed, ``model.zip`` a complete SB3
+archive matching the config's env, ``vecnormalize.pkl`` a VecNormalize of the right shape, the summary's
+counters) before anything is written. A run folder is trusted code: ``vecnormalize.pkl`` is a pickle and
+``model.zip`` is loaded by SB3 (which unpickles parts of it); load only folders you made or trust.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
 import tempfile
+import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
 from ..errors import SafeEnergyGymError
 from .config import TrainConfig
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no flock; folders are not locked there
+    fcntl = None
 
 MODEL = "model.zip"
 CONFIG = "config.json"
@@ -29,6 +47,180 @@ CONFIG_FORMAT = 1
 
 class RunDirError(SafeEnergyGymError):
     """A run folder that cannot be used as asked (a file, not empty, no model); the message names the fix."""
+
+
+class RunDirBusyError(RunDirError):
+    """Another process holds the run folder's lock (it is training, or evaluating into it)."""
+
+
+#: Files the library writes atomically into a run folder (their temporaries are ``.NAME.*.tmp``).
+RUN_FILES = (MODEL, CONFIG, VECNORMALIZE, SUMMARY)
+#: Members SB3 writes into ``model.zip`` that loading it for training needs.
+MODEL_MEMBERS = ("data", "policy.pth", "policy.optimizer.pth")
+_WRITE_PROBE = ".write-test."
+
+
+def _one_line(exc: BaseException, limit: int = 200) -> str:
+    """``exc`` as a short single line (its type and message) for an error that must fit on one line."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return f"{type(exc).__name__}: {text}" if type(exc).__name__ not in text else text
+
+
+# --- the folder lock ---------------------------------------------------------------------------------
+
+#: (st_dev, st_ino) of each folder this process has locked -> [fd, exclusive, depth] (re-entrant locks).
+_HELD: dict[tuple[int, int], list] = {}
+
+
+@contextlib.contextmanager
+def lock_run_dir(path, exclusive: bool = True, what: str = "train"):
+    """Hold a lock on the existing folder ``path`` for the ``with`` block, else :class:`RunDirBusyError`.
+
+    The lock is ``flock`` on the folder itself (no lock file): exclusive for a writer, shared for a
+    reader; it never waits. The kernel releases it when the holder exits, however it exits (also on
+    SIGKILL), so a killed process never leaves a stale lock. Re-entrant within a process (a shared
+    lock held here is upgraded when an exclusive one is asked for). A no-op where ``fcntl`` is missing.
+    """
+    path = Path(path)
+    if fcntl is None:  # pragma: no cover
+        yield path
+        return
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError as exc:
+        raise RunDirError(f"{what}: cannot open the folder {path} to lock it ({_one_line(exc)}); "
+                          "pass an existing folder you can read.") from exc
+    st = os.fstat(fd)
+    key = (st.st_dev, st.st_ino)
+    held = _HELD.get(key)
+    if held is not None:
+        os.close(fd)
+        upgrade = exclusive and not held[1]
+        if upgrade:
+            _flock(held[0], True, path, what)
+            held[1] = True
+        held[2] += 1
+        try:
+            yield path
+        finally:
+            held[2] -= 1
+            if upgrade:
+                fcntl.flock(held[0], fcntl.LOCK_SH)
+                held[1] = False
+        return
+    try:
+        _flock(fd, exclusive, path, what)
+    except BaseException:
+        os.close(fd)
+        raise
+    _HELD[key] = [fd, exclusive, 1]
+    try:
+        yield path
+    finally:
+        del _HELD[key]
+        os.close(fd)  # closing the only descriptor of this open file releases the flock
+
+
+def _flock(fd: int, exclusive: bool, path: Path, what: str) -> None:
+    try:
+        fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+    except BlockingIOError as exc:
+        raise RunDirBusyError(
+            f"{what}: {path} is in use by another process (a `safe-energy-gym train` of it, or an `evaluate` "
+            "writing into it, holds its lock); wait for that process to finish, or choose another folder."
+        ) from exc
+    except OSError as exc:  # e.g. a file system without flock
+        raise RunDirError(f"{what}: cannot lock {path} ({_one_line(exc)}); use a folder on a local file "
+                          "system.") from exc
+
+
+def is_locked_here(path) -> bool:
+    """Whether this process holds a lock on the folder ``path``."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return False
+    return (st.st_dev, st.st_ino) in _HELD
+
+
+# --- creating and writing into folders ---------------------------------------------------------------
+
+def check_can_create(path, flag: str = "--out") -> None:
+    """Fail if ``path`` is a file, or lies under a file (so it can never be created); writes nothing."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise RunDirError(f"{flag}: {path} is an existing file; expected a folder. Choose another {flag}.")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise RunDirError(f"{flag}: {path} lies under {parent}, which is a file, not a folder; "
+                                  f"choose another {flag}.")
+            return
+
+
+def make_dirs(path, flag: str = "--out") -> Path | None:
+    """Create the folder ``path`` (and its parents); return the topmost folder created (None: existed)."""
+    path = Path(path)
+    check_can_create(path, flag)
+    top = None
+    for p in (path, *path.parents):
+        if p.exists():
+            break
+        top = p
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirError(f"{flag}: cannot create the folder {path} ({_one_line(exc)}); choose another {flag} "
+                          "(a folder you can write to).") from exc
+    return top
+
+
+def remove_created_dirs(path, top) -> None:
+    """Remove the empty folders from ``path`` up to ``top`` (what :func:`make_dirs` created); never a file."""
+    if top is None:
+        return
+    path, top = Path(path), Path(top)
+    for p in (path, *path.parents):
+        try:
+            p.rmdir()  # only an empty folder
+        except OSError:
+            return
+        if p == top:
+            return
+
+
+def check_writable(folder, flag: str = "--out") -> None:
+    """Fail with :class:`RunDirError` unless new files can be created in ``folder`` (and its existing run
+    sub-folders and Monitor CSVs appended to); leaves nothing behind."""
+    folder = Path(folder)
+    dirs = [folder] + [d for d in (folder / TB_DIR, folder / MONITOR_DIR) if d.is_dir()]
+    dirs += [d for d in (folder / TB_DIR).glob("*") if d.is_dir()] if (folder / TB_DIR).is_dir() else []
+    for d in dirs:
+        try:
+            fd, tmp = tempfile.mkstemp(dir=d, prefix=_WRITE_PROBE, suffix=".tmp")
+            os.close(fd)
+            os.unlink(tmp)
+        except OSError as exc:
+            raise RunDirError(f"{flag}: cannot write into {d} ({_one_line(exc)}); choose a writable {flag}, "
+                              "or fix the folder's permissions.") from exc
+    for sub in (TB_DIR, MONITOR_DIR):
+        if (folder / sub).exists() and not (folder / sub).is_dir():
+            raise RunDirError(f"{flag}: {folder / sub} is a file; expected the run's {sub}/ folder. Move it away.")
+    if (folder / MONITOR_DIR).is_dir():
+        for csv in (folder / MONITOR_DIR).glob("*.monitor.csv"):
+            if not os.access(csv, os.W_OK):
+                raise RunDirError(f"{flag}: cannot append to {csv} (read-only); fix its permissions.")
+
+
+def remove_stale_temporaries(folder) -> None:
+    """Delete the ``.NAME.*.tmp`` files a killed writer left in ``folder`` (call under the exclusive lock)."""
+    folder = Path(folder)
+    for name in (*RUN_FILES, "eval.json", "eval.md", _WRITE_PROBE.strip(".")):
+        for tmp in folder.glob(f".{name}.*.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
 
 
 def _umask() -> int:
@@ -65,10 +257,12 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 
 def check_out_dir_for_training(out: Path, resume: bool) -> Path:
-    """Validate ``--out`` before anything is written; returns it as a Path (not yet created)."""
+    """Validate ``--out``'s layout (a folder, empty or a previous run); returns it as a Path.
+
+    Writes nothing. :func:`~safe_energy_gym.agents.train.train` calls it again under the folder's lock.
+    """
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise RunDirError(f"--out: {out} is an existing file; expected a folder. Choose another --out.")
+    check_can_create(out)
     if resume:
         if not (out / MODEL).is_file() or not (out / CONFIG).is_file():
             raise RunDirError(
@@ -76,6 +270,8 @@ def check_out_dir_for_training(out: Path, resume: bool) -> Path:
                 "`safe-energy-gym train` run, or drop --resume to start a new run."
             )
     elif out.is_dir() and any(out.iterdir()):
+        with lock_run_dir(out, exclusive=False, what="train"):  # another train in it: say so, not "not empty"
+            pass
         if (out / MODEL).is_file():
             raise RunDirError(
                 f"--out: {out} already exists and is not empty; pass --resume to continue the run in it, "
@@ -110,23 +306,76 @@ def save_config(run_dir: Path, config: TrainConfig) -> None:
     write_json_atomic(Path(run_dir) / CONFIG, config_to_json(config))
 
 
-def load_config(run_dir: Path) -> TrainConfig:
-    path = Path(run_dir) / CONFIG
+def _damaged(what: str, path: Path, detail: str, fix: str | None = None) -> RunDirError:
+    fix = fix or ("restore it from a copy of the run folder, or start a new run with another --out "
+                  "(the folder was left unchanged)" if "train" in what else
+                  "restore it from a copy of the run folder, or train a new run")
+    return RunDirError(f"{what}: {path} is damaged or not from `safe-energy-gym train` ({detail}); {fix}.")
+
+
+def _read_json(path: Path, what: str):
     try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise RunDirError(f"{path}: cannot read it ({exc}); expected the config.json written by train.") from exc
-    return TrainConfig.from_dict(data)
+        text = path.read_bytes().decode("utf-8")
+        return json.loads(text)
+    except OSError as exc:
+        raise RunDirError(f"{what}: cannot read {path} ({_one_line(exc)}); fix its permissions.") from exc
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise _damaged(what, path, f"not JSON: {_one_line(exc)}") from exc
 
 
-def load_summary(run_dir: Path) -> dict:
+def load_config(run_dir: Path, what: str = "train --resume") -> TrainConfig:
+    """The run's ``config.json``: every key present and every value type- and range-checked."""
+    from ..errors import InvalidParameterError
+
+    path = Path(run_dir) / CONFIG
+    data = _read_json(path, what)
+    if not isinstance(data, dict):
+        raise _damaged(what, path, f"got a JSON {type(data).__name__}, expected an object")
+    fmt = data.get("format")
+    if fmt != CONFIG_FORMAT or isinstance(fmt, bool):
+        raise _damaged(what, path, f"format: got {fmt!r}, expected {CONFIG_FORMAT}")
+    if not isinstance(data.get("library_version"), str):
+        raise _damaged(what, path, f"library_version: got {data.get('library_version')!r}, expected a string")
+    try:
+        return TrainConfig.from_dict(data, complete=True)
+    except InvalidParameterError as exc:
+        raise _damaged(what, path, str(exc).rstrip(".")) from exc
+    except (TypeError, ValueError, OverflowError) as exc:  # anything the typed checks did not foresee
+        raise _damaged(what, path, _one_line(exc)) from exc
+
+
+def load_summary(run_dir: Path, what: str | None = None) -> dict:
+    """``train_summary.json`` ({} if absent). With ``what``, its counters are checked (a damaged one is a
+    :class:`RunDirError`); without, an unreadable one reads as {}."""
     path = Path(run_dir) / SUMMARY
     if not path.is_file():
         return {}
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return {}
+    if what is None:
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError, RecursionError):
+            return {}
+        return data if isinstance(data, dict) else {}
+    data = _read_json(path, what)
+    if not isinstance(data, dict):
+        raise _damaged(what, path, f"got a JSON {type(data).__name__}, expected an object")
+    runs = data.get("runs", 0)
+    if not isinstance(runs, int) or isinstance(runs, bool) or runs < 0:
+        raise _damaged(what, path, f"runs: got {runs!r}, expected an integer >= 0")
+    safety = data.get("safety")
+    if safety is not None:
+        from .callbacks import SafetyTally
+
+        if not isinstance(safety, dict):
+            raise _damaged(what, path, f"safety: got {safety!r}, expected an object of counters")
+        for key in SafetyTally.TOTAL_KEYS:
+            v = safety.get(key, 0)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise _damaged(what, path, f"safety.{key}: got {v!r}, expected an integer >= 0")
+        h = safety.get("h_min")
+        if h is not None and (not isinstance(h, (int, float)) or isinstance(h, bool) or math.isnan(h)):
+            raise _damaged(what, path, f"safety.h_min: got {h!r}, expected a number or null")
+    return data
 
 
 def save_vecnormalize(run_dir: Path, vec_normalize) -> None:
@@ -136,15 +385,132 @@ def save_vecnormalize(run_dir: Path, vec_normalize) -> None:
     write_bytes_atomic(Path(run_dir) / VECNORMALIZE, pickle.dumps(vec_normalize))
 
 
-def load_vecnormalize(run_dir: Path):
-    """The saved VecNormalize (without envs) or None if the run did not normalize."""
+def load_vecnormalize(run_dir: Path, what: str = "evaluate", observation_space=None):
+    """The saved VecNormalize (without envs) or None if there is no ``vecnormalize.pkl``.
+
+    The file is a pickle: it runs code when loaded (a run folder is trusted code). A file that does not
+    unpickle to a VecNormalize (with finite statistics of ``observation_space``'s shape, if given) is a
+    :class:`RunDirError`.
+    """
     import pickle
+
+    import numpy as np
 
     path = Path(run_dir) / VECNORMALIZE
     if not path.is_file():
         return None
-    with open(path, "rb") as fh:
-        return pickle.load(fh)
+    try:
+        with open(path, "rb") as fh:
+            stats = pickle.load(fh)
+    except OSError as exc:
+        raise RunDirError(f"{what}: cannot read {path} ({_one_line(exc)}); fix its permissions.") from exc
+    except Exception as exc:  # truncated, garbage, or pickled from classes that are not installed here
+        raise _damaged(what, path, f"does not unpickle: {_one_line(exc)}") from exc
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not isinstance(stats, VecNormalize):
+        raise _damaged(what, path, f"holds a {type(stats).__name__}, expected SB3's VecNormalize statistics")
+    for name in ("obs_rms", "ret_rms"):
+        rms = getattr(stats, name, None)
+        if not isinstance(rms, RunningMeanStd):
+            raise _damaged(what, path, f"{name}: got {type(rms).__name__}, expected RunningMeanStd")
+        mean, var = np.asarray(rms.mean), np.asarray(rms.var)
+        if (mean.dtype.kind not in "fiu" or var.dtype.kind not in "fiu" or mean.shape != var.shape
+                or not np.all(np.isfinite(mean)) or not np.all(np.isfinite(var)) or np.any(var < 0)):
+            raise _damaged(what, path, f"{name}: non-finite or mismatched statistics")
+    shape = getattr(observation_space, "shape", None)
+    if shape is not None and np.asarray(stats.obs_rms.mean).shape != tuple(shape):
+        raise _damaged(what, path, f"observation statistics of shape {np.asarray(stats.obs_rms.mean).shape}, "
+                                   f"but the config's env observes shape {tuple(shape)}: files of different runs?")
+    return stats
+
+
+def load_model(run_dir: Path, what: str = "evaluate", device: str = "cpu", spaces=None, **kwargs):
+    """``PPO.load`` of the run's ``model.zip`` after checking it is a complete SB3 archive, else :class:`RunDirError`.
+
+    ``spaces``: (observation space, action space) the model must have (those of the config's env).
+    SB3 unpickles parts of the file: a run folder is trusted code.
+    """
+    import zipfile
+
+    from stable_baselines3 import PPO
+
+    path = Path(run_dir) / MODEL
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            missing = [m for m in MODEL_MEMBERS if m not in names]
+            if missing:
+                raise _damaged(what, path, f"a zip without SB3's {', '.join(missing)}")
+            bad = zf.testzip()
+            if bad is not None:
+                raise _damaged(what, path, f"member {bad} fails its CRC check")
+    except RunDirError:
+        raise
+    except OSError as exc:
+        raise RunDirError(f"{what}: cannot read {path} ({_one_line(exc)}); fix its permissions.") from exc
+    except Exception as exc:  # zipfile.BadZipFile (truncated, not a zip), zlib errors, ...
+        raise _damaged(what, path, f"not a complete zip: {_one_line(exc)}") from exc
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            model = PPO.load(path, device=device, **kwargs)
+    except Exception as exc:
+        raise _damaged(what, path, f"SB3 cannot load it: {_one_line(exc)}") from exc
+    for w in caught:  # SB3 only warns when it cannot deserialize a part of "data"
+        if "deserialize" in str(w.message):
+            raise _damaged(what, path, f"SB3 cannot load it: {_one_line(Exception(w.message))}")
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if spaces is not None:
+        obs_space, act_space = spaces
+        if model.observation_space != obs_space or model.action_space != act_space:
+            raise _damaged(what, path, f"its spaces {model.observation_space} / {model.action_space} are not the "
+                                       f"config's env's {obs_space} / {act_space}: files of different runs?")
+    return model
+
+
+def env_spaces(config: TrainConfig):
+    """(observation space, action space) of the env ``config`` describes (built and closed)."""
+    from .envs import make_env_from_config
+
+    env = make_env_from_config(config)
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
+
+
+@dataclass
+class RunFolder:
+    """What :func:`load_run` read from a run folder: the saved config, the summary, the VecNormalize."""
+
+    path: Path
+    config: TrainConfig
+    summary: dict = field(default_factory=dict)
+    stats: object = None
+
+
+def load_run(run_dir, what: str = "train --resume", config: TrainConfig | None = None) -> RunFolder:
+    """Read and check the whole run folder before anything is written; :class:`RunDirError` names the file.
+
+    ``config`` (default: the saved one) is what the folder will be used with: the model must match its
+    env's spaces and, if it normalizes, ``vecnormalize.pkl`` must be there.
+    """
+    run_dir = check_run_dir(run_dir, what)
+    saved = load_config(run_dir, what)
+    config = config or saved
+    summary = load_summary(run_dir, what)
+    from .deps import import_sb3
+
+    import_sb3(config.torch_threads)
+    spaces = env_spaces(config)
+    load_model(run_dir, what, spaces=spaces)
+    stats = load_vecnormalize(run_dir, what, observation_space=spaces[0])
+    if stats is None and (config.normalize_obs or config.normalize_reward):
+        raise RunDirError(f"{what}: {run_dir} holds no {VECNORMALIZE} (the run's normalization statistics); "
+                          "restore it from a copy of the run folder, or start a new run with another --out.")
+    return RunFolder(run_dir, saved, summary, stats)
 
 
 def save_model(run_dir: Path, model) -> None:

@@ -1,6 +1,7 @@
 """Train SB3 PPO with the safety filter: :func:`train` (what ``safe-energy-gym train`` runs).
 
-Everything a run writes goes into one folder (see :mod:`~safe_energy_gym.agents.storage`); ``resume=True``
+Everything a run writes goes into one folder (see :mod:`~safe_energy_gym.agents.storage`), locked for
+the whole call and, on ``resume=True``, checked whole before anything is written; ``resume=True``
 loads the model and the VecNormalize statistics from it, continues the step count and appends to the
 TensorBoard run and the Monitor CSVs. Every constraint violation during training (a step with
 ``info["cost"] > 0`` in any env) is counted; the total is in the returned summary and ``train_summary.json``.
@@ -24,11 +25,15 @@ from .storage import (
     MONITOR_DIR,
     SUMMARY,
     TB_DIR,
-    VECNORMALIZE,
     RunDirError,
+    check_can_create,
     check_out_dir_for_training,
-    load_summary,
-    load_vecnormalize,
+    check_writable,
+    load_run,
+    lock_run_dir,
+    make_dirs,
+    remove_created_dirs,
+    remove_stale_temporaries,
     save_config,
     save_model,
     save_vecnormalize,
@@ -126,34 +131,63 @@ def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = T
     ``log(msg)`` (optional) receives one-line progress notes. The summary (also ``train_summary.json``):
     ``timesteps_total``, ``timesteps_this_run``, ``violations_total`` / ``violations_this_run`` (steps with
     cost > 0, all envs), ``safety`` (the :class:`SafetyTally` totals), timing and episode statistics.
+
+    ``out`` is locked (exclusively) for the whole call: another process training or evaluating into it
+    gets a :class:`~safe_energy_gym.agents.storage.RunDirBusyError`. With ``resume`` the whole folder is
+    read and checked (:func:`~safe_energy_gym.agents.storage.load_run`) before anything is written; a
+    damaged or incomplete folder is a :class:`RunDirError` and is left unchanged.
     """
-    out = check_out_dir_for_training(out, resume)
+    out = Path(out)
+    what = "train --resume" if resume else "train"
+    if resume:
+        check_out_dir_for_training(out, resume)
+    else:
+        check_can_create(out)
     check_buildable(config)  # fails on an unsupported env/filter combination before anything is written
     import_sb3(config.torch_threads)
     import torch
-    from stable_baselines3 import PPO
 
     if config.device == "cuda" and not torch.cuda.is_available():
         from ..errors import InvalidParameterError
 
         raise InvalidParameterError("--device cuda: torch sees no CUDA device here; pass --device cpu (or auto).")
-    previous = load_summary(out) if resume else {}
-    out.mkdir(parents=True, exist_ok=True)
+    created = None if resume else make_dirs(out)
+    try:
+        with lock_run_dir(out, exclusive=True, what=what):
+            check_out_dir_for_training(out, resume)  # again, now that no other process can change it
+            folder = load_run(out, what, config) if resume else None
+            check_writable(out)
+            remove_stale_temporaries(out)
+            return _train_locked(config, out, folder, progress_bar, verbose, log)
+    except BaseException:
+        remove_created_dirs(out, created)  # only if still empty: a failure before anything was written
+        raise
+
+
+def _train_locked(config: TrainConfig, out: Path, folder, progress_bar: bool, verbose: int, log) -> dict:
+    """The body of :func:`train`, with ``out`` locked and (``folder``: the loaded run on resume) checked."""
+    from stable_baselines3 import PPO
+
+    resume = folder is not None
+    previous = folder.summary if resume else {}
     tb = str(out / TB_DIR) if _tensorboard_available() else None
     if tb is None:
-        warnings.warn('TensorBoard is not installed: no logs (pip install "safe-energy-gym[train]").', stacklevel=2)
-    vec = make_vec_env(config, monitor_dir=out / MONITOR_DIR, append_monitor=resume)
-    stats = load_vecnormalize(out) if resume else None
-    if resume and stats is None and (config.normalize_obs or config.normalize_reward):
-        vec.close()
-        raise RunDirError(f"--resume: {out} holds no {VECNORMALIZE} (the run's normalization statistics); "
-                          "resume from a complete run folder, or drop --resume and choose another --out.")
-    env = normalize(vec, config, stats)
-    if resume:
-        model = PPO.load(out / MODEL, env=env, device=config.device, tensorboard_log=tb, verbose=verbose)
-        model.set_random_seed(config.seed + model.num_timesteps)
-    else:
-        model = build_ppo(config, env, tensorboard_log=tb, verbose=verbose)
+        warnings.warn('TensorBoard is not installed: no logs (pip install "safe-energy-gym[train]").', stacklevel=3)
+    try:
+        vec = make_vec_env(config, monitor_dir=out / MONITOR_DIR, append_monitor=resume)
+    except OSError as exc:
+        raise RunDirError(f"--out: cannot write the Monitor logs into {out / MONITOR_DIR} ({exc}); fix the "
+                          "folder's permissions, or choose another --out.") from exc
+    env = normalize(vec, config, folder.stats if resume else None)
+    try:
+        if resume:
+            model = PPO.load(out / MODEL, env=env, device=config.device, tensorboard_log=tb, verbose=verbose)
+            model.set_random_seed(config.seed + model.num_timesteps)
+        else:
+            model = build_ppo(config, env, tensorboard_log=tb, verbose=verbose)
+    except BaseException:
+        env.close()
+        raise
     start_steps = int(model.num_timesteps)
     tally = SafetyTally(previous.get("safety"))
     runs = int(previous.get("runs", 0)) + 1
@@ -173,12 +207,18 @@ def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = T
         }
 
     def checkpoint(finished: bool = False) -> dict:
+        # config first: a folder with a model.zip always has the config.json that goes with it
         s = summary(finished)
-        if env is not vec:
-            save_vecnormalize(out, env)
-        save_model(out, model)
-        write_json_atomic(out / SUMMARY, s)
-        save_config(out, config)
+        try:
+            save_config(out, config)
+            if env is not vec:
+                save_vecnormalize(out, env)
+            save_model(out, model)
+            write_json_atomic(out / SUMMARY, s)
+        except OSError as exc:
+            raise RunDirError(f"--out: cannot write the checkpoint into {out} ({exc}); the files already there "
+                              "are whole (each is replaced atomically): free space or fix permissions, then "
+                              "--resume.") from exc
         return s
 
     callbacks = make_callbacks(tally, checkpoint, config.checkpoint_every)
