@@ -18,6 +18,7 @@ COMMANDS = {
     "evaluate": ("safe_energy_gym.agents.evaluate_cli", "evaluate a saved agent over a grid of masses"),
     "reproduce": ("safe_energy_gym.paper", "regenerate the paper's Figs. 2-4 and their tables"),
     "bench": ("safe_energy_gym.cli", "benchmarks: filter | env | train | safety | all"),
+    "sweep": ("safe_energy_gym.sweep.cli", "a grid of train + evaluate runs on Ray Tune (local by default)"),
 }
 
 
