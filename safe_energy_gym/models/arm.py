@@ -37,6 +37,8 @@ class TwoLinkArm:
 
     n = 2
     n_masses = 2  # m1 at the elbow, m2 at the tip
+    n_params = 2  # robot-model protocol (:mod:`.protocol`): the two masses
+    psd_basis = True  # A1 = l^2 e2 e2^T, A2 = J^T J
 
     def __post_init__(self) -> None:
         check_positive(self.length, "TwoLinkArm.length")
@@ -84,14 +86,59 @@ class TwoLinkArm:
         """J_dot qdot, m/s^2, shape (2,)."""
         return self.jacobian_dot_qdot(q, dq)
 
-    def inertia_basis(self, q: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(A1, A2) with D = m1 A1 + m2 A2, each (2, 2), m^2."""
+    def inertia_basis(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Protocol (:mod:`.protocol`): (D0, [A1, A2]) with D = D0 + m1 A1 + m2 A2, D0 = 0; each (2, 2), m^2."""
+        return np.zeros((2, 2)), list(self._mass_inertia_basis(q))
+
+    def _mass_inertia_basis(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         l2 = self.length**2
         c = math.cos(q[0])
         return (np.array([[0.0, 0.0], [0.0, l2]]), np.array([[l2, l2 * (c - 1.0)], [l2 * (c - 1.0), l2 * (2.0 - 2.0 * c)]]))
 
-    def bias_basis(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(b1, b2) with C qdot + G = m1 b1 + m2 b2, each (2,), N m per kg."""
+    def bias_basis(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Protocol: (b0, [b1, b2]) with C qdot + G = b0 + m1 b1 + m2 b2, b0 = 0; each (2,), N m per kg."""
+        return np.zeros(2), list(self._mass_bias_basis(q, dq))
+
+    def potential_basis(self, q: np.ndarray) -> tuple[float, list[float]]:
+        """(V0, [V1, V2]) = (0, [g y_elbow, g y_tip]), J per kg."""
+        return 0.0, [self.g * self.length * math.cos(q[1]), self.g * float(self.end_effector(q)[1])]
+
+    def enclose(self, q_lo, q_hi, dq_lo, dq_hi):
+        """Rigorous enclosures over a state box (protocol, :class:`.protocol.Enclosure`): interval
+        evaluation of (66), (68) and the basis above (:mod:`.interval`)."""
+        from .interval import Interval, icos, isin, isq
+        from .protocol import Enclosure
+
+        q1, q2 = Interval(float(q_lo[0]), float(q_hi[0])), Interval(float(q_lo[1]), float(q_hi[1]))
+        w1, w2 = Interval(float(dq_lo[0]), float(dq_hi[0])), Interval(float(dq_lo[1]), float(dq_hi[1]))
+        lv, g = self.length, self.g
+        l2 = lv * lv
+        a = q1 - q2
+        wa = w1 - w2
+        c, s = icos(q1), isin(q1)
+        ca, sa, c2, s2 = icos(a), isin(a), icos(q2), isin(q2)
+        w2s, was = isq(w2), isq(wa)
+        Z = Interval(0.0)
+
+        def pair(m):
+            arr = np.asarray(m, dtype=object)
+            lo = np.vectorize(lambda v: v.lo if isinstance(v, Interval) else float(v), otypes=[float])(arr)
+            hi = np.vectorize(lambda v: v.hi if isinstance(v, Interval) else float(v), otypes=[float])(arr)
+            return lo, hi
+
+        A1 = [[Z, Z], [Z, Interval(l2)]]
+        off = (c - 1.0) * l2
+        A2 = [[Interval(l2), off], [off, (2.0 - 2.0 * c) * l2]]
+        b1 = [Z, s2 * (-g * lv)]
+        b2 = [s * (-l2) * w2s + sa * (g * lv), s * l2 * (w2s - was) + (-s2 - sa) * (g * lv)]
+        p = [(s2 + sa) * lv, (c2 - ca) * lv]
+        J = [[ca * lv, (c2 - ca) * lv], [sa * lv, (-s2 - sa) * lv]]
+        jd = [(-s2 * w2s - sa * was) * lv, (-c2 * w2s + ca * was) * lv]
+        z2 = np.zeros((2, 2))
+        return Enclosure(D0=(z2, z2.copy()), D=[pair(A1), pair(A2)], b0=(np.zeros(2), np.zeros(2)),
+                         b=[pair(b1), pair(b2)], p=pair(p), J=pair(J), jd=pair(jd))
+
+    def _mass_bias_basis(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q1, q2 = float(q[0]), float(q[1])
         w1, w2 = float(dq[0]), float(dq[1])
         lv, g = self.length, self.g
@@ -105,7 +152,7 @@ class TwoLinkArm:
     # ---- inertial truth (simulator only) ----
     def inertia(self, q: np.ndarray, masses) -> np.ndarray:
         """D(q) in kg m^2, shape (2, 2)."""
-        a1, a2 = self.inertia_basis(q)
+        a1, a2 = self._mass_inertia_basis(q)
         return float(masses[0]) * a1 + float(masses[1]) * a2
 
     def inertia_derivatives(self, q: np.ndarray, masses) -> tuple[np.ndarray, ...]:

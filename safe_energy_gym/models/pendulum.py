@@ -29,6 +29,8 @@ class Pendulum:
 
     n = 1  # degrees of freedom
     n_masses = 1  # one point mass at the bob
+    n_params = 1  # robot-model protocol (:mod:`.protocol`): one unknown scale, the mass
+    psd_basis = True
 
     def __post_init__(self) -> None:
         check_positive(self.length, "Pendulum.length")
@@ -51,13 +53,31 @@ class Pendulum:
         """J_dot qdot = 0, shape (1,)."""
         return np.zeros(1)
 
-    def inertia_basis(self, q: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Mass-free inertia basis: D(q, m) = sum_i m_i A_i(q). Returns (A_1,), each (1, 1)."""
-        return (np.ones((1, 1)),)
+    def inertia_basis(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Protocol (:mod:`.protocol`): D(q, m) = D0 + m A_1 with D0 = 0, A_1 = [[1]]. Returns (D0, [A_1]), (1, 1)."""
+        return np.zeros((1, 1)), [np.ones((1, 1))]
 
-    def bias_basis(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Mass-free bias basis: C qdot + G = sum_i m_i b_i(q, qdot). Returns (b_1,), each (1,) in m/s^2."""
-        return (np.array([-(self.g / self.length) * math.sin(q[0])]),)
+    def bias_basis(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Protocol: C qdot + G = b0 + m b_1 with b0 = 0, b_1 = -(g/L) sin(theta). Returns (b0, [b_1]), (1,)."""
+        return np.zeros(1), [np.array([-(self.g / self.length) * math.sin(q[0])])]
+
+    def potential_basis(self, q: np.ndarray) -> tuple[float, list[float]]:
+        """(V0, [V_1]) = (0, [(g/L) cos(theta)]), J per kg (G = dV/dq)."""
+        return 0.0, [self.g / self.length * math.cos(q[0])]
+
+    def enclose(self, q_lo, q_hi, dq_lo, dq_hi):
+        """Rigorous enclosures over a state box (protocol, :class:`.protocol.Enclosure`)."""
+        from .interval import Interval, isin
+        from .protocol import Enclosure
+
+        th = Interval(float(q_lo[0]), float(q_hi[0]))
+        sb = isin(th) * (-(self.g / self.length))
+        z1, o11 = np.zeros(1), np.ones((1, 1))
+        return Enclosure(
+            D0=(np.zeros((1, 1)), np.zeros((1, 1))), D=[(o11, o11.copy())], b0=(z1, z1.copy()),
+            b=[(np.array([sb.lo]), np.array([sb.hi]))], p=(np.array([th.lo]), np.array([th.hi])),
+            J=(o11.copy(), o11.copy()), jd=(z1.copy(), z1.copy()),
+        )
 
     # ---- inertial truth (simulator only) ----
     def inertia(self, q: np.ndarray, masses) -> np.ndarray:
