@@ -33,3 +33,11 @@ class NonFiniteStateError(SafeEnergyGymError):
 
 class MassOutsideRangeWarning(UserWarning):
     """A mass outside the declared ``mass_range``: the filter's guarantee does not cover it."""
+
+
+class GuaranteeWarning(UserWarning):
+    """A filter configuration outside its proven guarantee (``filter.guarantee["certified_config"]`` is False)."""
+
+
+class WrapperClosedError(SafeEnergyGymError):
+    """A safety wrapper was used after ``close()``: its filter is no longer installed."""

@@ -8,7 +8,15 @@ the env's actuator hook, so the filter acts at every tick. ``info["safety"]`` re
 
 A foreign env without the hook is wrapped by passing ``spec`` (its kinematic model, constraint, mass
 range, ``tick_dt`` = its step period, ``u_max``) and ``read_state(env) -> (q, dq)``; the filter then acts
-once per step (with a warning), treating the action times ``torque_scale`` as the joint torque.
+once per step (with a warning), treating the action times ``torque_scale`` as the joint torque. Its
+action space must be a float ``Box`` wide enough for the filter's torques (``u_max / torque_scale``
+inside the bounds), else the construction fails: an integer action would truncate the brake, and an
+env that clips would silently cut it.
+
+Lifecycle: one safety wrapper per env (wrapping an env that already has one raises: stack two filters
+by composing them in one formulation instead); after ``close()`` the wrapper refuses to ``reset`` or
+``step`` (:class:`~safe_energy_gym.errors.WrapperClosedError`), and a step on which the installed filter
+is not this wrapper's raises instead of reporting an unfiltered step as certified.
 """
 
 from __future__ import annotations
@@ -18,8 +26,9 @@ import warnings
 import gymnasium as gym
 import numpy as np
 
+from ._validate import as_vector
 from .cbf.spec import SafetySpec
-from .errors import InvalidParameterError
+from .errors import InvalidParameterError, SafeEnergyGymError, WrapperClosedError
 
 
 class FilteredOncePerStepWarning(UserWarning):
@@ -32,6 +41,16 @@ def _make_filter(formulation: str, spec: SafetySpec, backend: str, **kwargs):
     return make_filter(formulation, spec, backend=backend, **kwargs)
 
 
+def _safety_wrappers(env) -> list:
+    """The EnergyCBFSafetyWrapper instances in ``env``'s wrapper chain (outermost first)."""
+    out = []
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, EnergyCBFSafetyWrapper):
+            out.append(env)
+        env = env.env
+    return out
+
+
 class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Project every torque the agent commands through a model-free energy-CBF safety filter.
 
@@ -42,12 +61,15 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         spec: the robot as the filter may know it; default ``env.unwrapped.safety_spec``.
         read_state: for a foreign env, ``read_state(env) -> (q, dq)`` (rad, rad/s).
         torque_scale: for a foreign env, torque (N m) per action unit (scalar or per joint).
-        **filter_kwargs: passed to the filter (e.g. ``bounds=`` for ``"paper"``).
+        **filter_kwargs: passed to the filter (e.g. ``bounds=`` for ``"paper"``); unknown names raise
+            :class:`~safe_energy_gym.errors.InvalidParameterError` listing the accepted ones.
 
     ``info["safety"]`` after every step: ``intervened`` (bool: any tick changed the torque),
     ``intervention_ticks``, ``u_agent`` (N m), ``u_applied`` (N m, last tick), ``certified`` (bool: every
-    tick's torque was proven admissible), ``uncertified_ticks``, ``solver`` (backend), ``fallbacks``
-    (OSQP failures caught this step), ``formulation``, ``peak_torque`` (N m).
+    tick of the step started inside the filter's safe set and its torque was proven to keep it there;
+    never True for a formulation that proves nothing at the tick rate), ``uncertified_ticks``, ``solver``
+    (backend), ``fallbacks`` (OSQP failures caught this step), ``formulation``, ``peak_torque`` (N m,
+    applied), ``peak_command`` (N m, what the formulation asked for before the actuator clip).
     """
 
     def __init__(
@@ -65,8 +87,22 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             torque_scale=torque_scale, **filter_kwargs,
         )
         gym.Wrapper.__init__(self, env)
+        self._closed = False
+        inner = _safety_wrappers(env)
+        if inner:
+            raise InvalidParameterError(
+                f"EnergyCBFSafetyWrapper: got an env that already has a safety wrapper ({inner[0].formulation!r}, "
+                f"{inner[0].backend!r}); expected an env without one: two wrappers would fight over the one "
+                "actuator hook. Wrap the unwrapped env once, with the formulation you want."
+            )
         base = env.unwrapped
         hooked = callable(getattr(base, "set_torque_filter", None))
+        if hooked and read_state is None and getattr(base, "torque_filter", None) is not None:
+            raise InvalidParameterError(
+                f"EnergyCBFSafetyWrapper: {type(base).__name__} already has a torque filter installed "
+                f"({type(base.torque_filter).__name__}), e.g. by another wrapper around the same env; expected "
+                "none. close() that wrapper first, or wrap a fresh env."
+            )
         if spec is None:
             spec = getattr(base, "safety_spec", None)
             if spec is None:
@@ -79,20 +115,15 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.safety_spec = spec
         self.formulation = formulation
         self.backend = backend
-        self.filter = _make_filter(formulation, spec, backend, **filter_kwargs)
         self._hooked = hooked and read_state is None
+        if not self._hooked:
+            self._check_foreign(base, spec, read_state, torque_scale)
+        self.filter = _make_filter(formulation, spec, backend, **filter_kwargs)
         if self._hooked:
             base.set_torque_filter(self.filter)
+            self._ticks_per_step = int(getattr(base, "ticks_per_step", 1))
         else:
-            if read_state is None or not callable(read_state):
-                raise InvalidParameterError(
-                    f"EnergyCBFSafetyWrapper: {type(base).__name__} has no set_torque_filter hook; pass "
-                    "read_state=fn(env) -> (q, dq) so the filter can see the state."
-                )
-            self._read_state = read_state
-            self._scale = np.broadcast_to(np.asarray(torque_scale, dtype=np.float64), (spec.n,)).copy()
-            if not np.all(np.isfinite(self._scale)) or np.any(self._scale <= 0):
-                raise InvalidParameterError(f"torque_scale: got {torque_scale!r}; expected positive finite values.")
+            self._ticks_per_step = 1
             warnings.warn(
                 f"{type(base).__name__} has no actuator hook: the safety filter acts once per step "
                 f"(tick_dt = {spec.tick_dt} s from the spec); its guarantee holds only if that is the env's "
@@ -101,7 +132,51 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 stacklevel=2,
             )
 
+    def _check_foreign(self, base, spec: SafetySpec, read_state, torque_scale) -> None:
+        """Checks of the foreign-env path: read_state, a float Box action space wide enough for u_max."""
+        if read_state is None or not callable(read_state):
+            raise InvalidParameterError(
+                f"EnergyCBFSafetyWrapper: {type(base).__name__} has no set_torque_filter hook; pass "
+                "read_state=fn(env) -> (q, dq) so the filter can see the state."
+            )
+        self._read_state = read_state
+        try:
+            scale = np.broadcast_to(np.asarray(torque_scale, dtype=np.float64), (spec.n,)).copy()
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise InvalidParameterError(
+                f"torque_scale: got {torque_scale!r}; expected a positive number or {spec.n} of them (N m per unit)."
+            ) from exc
+        if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise InvalidParameterError(f"torque_scale: got {torque_scale!r}; expected positive finite values.")
+        self._scale = scale
+        space = self.env.action_space
+        if not (isinstance(space, gym.spaces.Box) and np.issubdtype(space.dtype, np.floating)
+                and space.shape == (spec.n,)):
+            raise InvalidParameterError(
+                f"EnergyCBFSafetyWrapper: got action space {space}; expected a float Box of shape ({spec.n},): "
+                "the filtered torque is continuous (an integer action would truncate the brake). Wrap an env "
+                "with a float Box action space, e.g. through a wrapper that maps Box actions onto it."
+            )
+        need = np.asarray(spec.u_max, dtype=np.float64) / scale
+        low, high = np.asarray(space.low, np.float64), np.asarray(space.high, np.float64)
+        if np.any(high < need * (1 - 1e-6)) or np.any(low > -need * (1 - 1e-6)):
+            raise InvalidParameterError(
+                f"EnergyCBFSafetyWrapper: spec.u_max / torque_scale = {need.tolist()} action units does not fit the "
+                f"env's action bounds [{low.tolist()}, {high.tolist()}]: the env would clip the filter's brake. "
+                f"Pass torque_scale >= {(np.asarray(spec.u_max) / np.minimum(high, -low)).tolist()} N m per unit, "
+                "or a spec with u_max within the env's actuator."
+            )
+        self._action_low, self._action_high = low, high
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise WrapperClosedError(
+                "EnergyCBFSafetyWrapper: got reset()/step() after close(); expected an open wrapper: close() "
+                "removed the safety filter from the env. Create a new wrapper (or gym.make the env again)."
+            )
+
     def reset(self, *, seed=None, options=None):
+        self._check_open()
         obs, info = self.env.reset(seed=seed, options=options)
         if not self._hooked:
             self.filter.reset()
@@ -109,39 +184,63 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, info
 
     def step(self, action):
+        self._check_open()
         if self._hooked:
+            base = self.env.unwrapped
+            if base.torque_filter is not self.filter:
+                raise SafeEnergyGymError(
+                    f"EnergyCBFSafetyWrapper: the env's installed torque filter is "
+                    f"{type(base.torque_filter).__name__ if base.torque_filter is not None else None}, not this "
+                    "wrapper's: it was removed or replaced (set_torque_filter called on the env); expected the "
+                    "wrapper's own filter. Use one safety wrapper per env and do not change its hook."
+                )
             obs, reward, terminated, truncated, info = self.env.step(action)
             st = self.filter.pop_stats()
             u_agent = np.array(st.last_ref, dtype=np.float64)
         else:
-            from ._validate import as_vector
-
             a = as_vector(action, self.safety_spec.n, "action")
             q, dq = self._read_state(self.env)
-            u_ref = a * self._scale
+            q = as_vector(q, self.safety_spec.n, "read_state(env)[0] (q)")
+            dq = as_vector(dq, self.safety_spec.n, "read_state(env)[1] (dq)")
+            u_ref = np.clip(a, self._action_low, self._action_high) * self._scale
             u = self.filter.project(q, dq, u_ref)
             st = self.filter.pop_stats()
             u_agent = u_ref
-            obs, reward, terminated, truncated, info = self.env.step((u / self._scale).astype(np.asarray(action).dtype))
+            act = (u / self._scale).astype(self.env.action_space.dtype)
+            obs, reward, terminated, truncated, info = self.env.step(act)
         info = dict(info)
         info["safety"] = {
             "intervened": st.intervened > 0,
             "intervention_ticks": st.intervened,
             "u_agent": u_agent,
             "u_applied": np.array(st.last_u, dtype=np.float64),
-            "certified": st.uncertified == 0,
-            "uncertified_ticks": st.uncertified,
+            "certified": st.uncertified == 0 and st.ticks >= self._ticks_per_step,
+            "uncertified_ticks": st.uncertified + max(0, self._ticks_per_step - st.ticks),
             "solver": self.backend,
             "fallbacks": st.fallbacks,
             "formulation": self.formulation,
             "peak_torque": st.peak_torque,
+            "peak_command": st.peak_command,
         }
         return obs, reward, terminated, truncated, info
 
     def close(self):
-        if self._hooked:
-            self.env.unwrapped.set_torque_filter(None)
+        if self._hooked and not self._closed:
+            base = self.env.unwrapped
+            if base.torque_filter is self.filter:
+                base.set_torque_filter(None)
+        self._closed = True
         super().close()
+
+    def __repr__(self) -> str:
+        spec = self.safety_spec
+        cons = spec.constraint
+        kind = getattr(cons, "kind", type(cons).__name__)
+        return (f"<EnergyCBFSafetyWrapper formulation={self.formulation!r} backend={self.backend!r} "
+                f"robot={type(spec.model).__name__} constraint={kind} mass_range={spec.mass_range} "
+                f"tick_dt={spec.tick_dt:g}s{' closed' if self._closed else ''} {self.env}>")
+
+    __str__ = __repr__
 
 
 class ModelBasedCBFSafetyWrapper(EnergyCBFSafetyWrapper):

@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 import safe_energy_gym  # noqa: F401
 from safe_energy_gym import EnergyCBFSafetyWrapper, ModelBasedCBFSafetyWrapper
 from safe_energy_gym.cbf import PositionLimits, SafetySpec
-from safe_energy_gym.errors import InvalidParameterError, SafeEnergyGymError
+from safe_energy_gym.errors import GuaranteeWarning, InvalidParameterError, SafeEnergyGymError
 from safe_energy_gym.models import Pendulum
 from safe_energy_gym.wrappers import FilteredOncePerStepWarning
 
@@ -20,17 +20,24 @@ IDS = ["safe_energy_gym/Pendulum-v0", "safe_energy_gym/ArmReach-v0"]
 SAFETY_KEYS = {"intervened", "u_agent", "u_applied", "certified", "solver", "fallbacks"}
 
 
+@pytest.mark.parametrize("backend", ["closed-form", "osqp"])
+@pytest.mark.parametrize("formulation", ["sampled", "paper", "model-based"])
 @pytest.mark.parametrize("constraint", ["position", "velocity"])
 @pytest.mark.parametrize("env_id", IDS)
-def test_wrapped_envs_pass_gymnasium_and_sb3_env_checkers(env_id, constraint):
+def test_wrapped_envs_pass_gymnasium_and_sb3_env_checkers(env_id, constraint, formulation, backend):
+    """Every env x constraint x formulation x backend: check_env's determinism checks include the OSQP
+    backend (its warm start is reset with the episode)."""
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         # the checker always notes that a wrapped env is not its unwrapped self: that is the point here
         warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
-        env = EnergyCBFSafetyWrapper(gym.make(env_id, constraint=constraint))
+        # a filter configuration outside its proof warns once (tested in tests/reliability): not an API issue
+        warnings.filterwarnings("ignore", category=GuaranteeWarning)
+        kw = dict(formulation=formulation, backend=backend)
+        env = EnergyCBFSafetyWrapper(gym.make(env_id, constraint=constraint), **kw)
         gym_check_env(env, skip_render_check=True)
-        sb3_checker.check_env(EnergyCBFSafetyWrapper(gym.make(env_id, constraint=constraint)), warn=True)
+        sb3_checker.check_env(EnergyCBFSafetyWrapper(gym.make(env_id, constraint=constraint), **kw), warn=True)
 
 
 @pytest.mark.parametrize("formulation", ["sampled", "paper", "model-based"])

@@ -7,6 +7,8 @@ guarantee) and "model-based" (:class:`ModelBasedFilter`, nominal-mass HOCBF base
 
 from __future__ import annotations
 
+import inspect
+
 from ..errors import InvalidParameterError
 from .base import FilterStats, SafetyFilter
 from .baseline import ModelBasedFilter
@@ -39,7 +41,7 @@ from .position import (
     project_position_batch,
 )
 from .qp import QPSolution, max_row_violation, project_halfspace, solve_qp
-from .sampled import SampledDataFilter
+from .sampled import SampledDataFilter, sampled_filter_class
 from .spec import SafetySpec
 from .velocity import (
     arm_velocity_halfspace,
@@ -77,6 +79,16 @@ def make_filter(formulation: str, spec: SafetySpec, backend: str = "closed-form"
         raise InvalidParameterError(
             f"formulation: got {formulation!r}; expected one of {sorted(FORMULATIONS)}."
         ) from None
+    if not isinstance(spec, SafetySpec):
+        raise InvalidParameterError(f"spec: got {type(spec).__name__}; expected a SafetySpec.")
+    target = sampled_filter_class(spec) if cls is SampledDataFilter else cls
+    accepted = [p for p in inspect.signature(target.__init__).parameters if p not in ("self", "spec", "backend")]
+    unknown = sorted(set(kw) - set(accepted))
+    if unknown:
+        raise InvalidParameterError(
+            f"{target.__name__} (formulation {formulation!r}): got unknown settings {unknown}; expected any of "
+            f"{accepted}. Check the spelling, or pick the formulation that has them."
+        )
     return cls(spec, backend=backend, **kw)
 
 

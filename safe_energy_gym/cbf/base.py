@@ -3,17 +3,44 @@
 A filter is called once per actuator tick with the measured state and the reference torque and returns
 the torque to hold for the tick. It may remember its own past inputs and outputs (for online
 identification) and is reset at every episode start. It never sees the true masses.
+
+What every formulation promises (checked by tests/reliability):
+- the returned torque is finite and inside the actuator box |u_i| <= u_max_i, for every finite input
+  (:meth:`SafetyFilter._record` clips and replaces a non-finite result by :meth:`SafetyFilter._brake_torque`);
+- ``certified`` (a tick not counted in ``uncertified``) means exactly: the tick started inside the
+  filter's safe set and its torque is proven to keep the state inside it until the next tick, under
+  the assumptions of ``filter.guarantee``. A formulation that proves nothing at a fixed tick rate (the
+  paper's continuous-time rows, the nominal-mass baseline) never certifies a tick;
+- ``filter.guarantee["certified_config"]`` says whether the configuration is covered at all; when it
+  is not, a :class:`~safe_energy_gym.errors.GuaranteeWarning` names the failing condition once per
+  process and configuration.
 """
 
 from __future__ import annotations
 
+import math
+import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import as_vector
+from ..errors import GuaranteeWarning
 from .spec import SafetySpec
+
+#: (class name, reason) pairs already warned about in this process (warn once per configuration)
+_WARNED: set[tuple[str, str]] = set()
+
+
+def warn_guarantee(filter_name: str, reason: str, stacklevel: int = 3) -> None:
+    """Warn once per process and (filter, reason) that a configuration is outside the proven guarantee."""
+    key = (filter_name, reason)
+    if key in _WARNED:
+        return
+    _WARNED.add(key)
+    warnings.warn(f"{filter_name}: configuration outside the proven guarantee: {reason}", GuaranteeWarning,
+                  stacklevel=stacklevel)
 
 
 @dataclass
@@ -22,7 +49,8 @@ class FilterStats:
 
     ticks, intervened (ticks where |u_i - u_ref_i| > 1e-6 (1 + |u_ref_i|) N m), uncertified (ticks where the chosen torque
     was not proven admissible), fallbacks (OSQP failures that fell back to the closed form), peak_torque
-    (max |u_i| in N m), last_u / last_ref (the last tick's filtered and reference torques).
+    (max |u_i| applied, N m), peak_command (max |u_i| the formulation asked for before the actuator clip;
+    inf if its math broke down), last_u / last_ref (the last tick's filtered and reference torques).
     """
 
     ticks: int = 0
@@ -30,6 +58,7 @@ class FilterStats:
     uncertified: int = 0
     fallbacks: int = 0
     peak_torque: float = 0.0
+    peak_command: float = 0.0
     last_u: tuple[float, ...] = ()
     last_ref: tuple[float, ...] = ()
 
@@ -42,6 +71,9 @@ class SafetyFilter(ABC):
     """
 
     formulation: str = "abstract"
+    #: what the filter proves (``certified_config``: whether this configuration is covered; per condition
+    #: whether it holds and why). Subclasses fill it in at construction.
+    guarantee: dict
 
     def __init__(self, spec: SafetySpec, backend: str = "closed-form") -> None:
         from ..errors import InvalidParameterError
@@ -57,9 +89,38 @@ class SafetyFilter(ABC):
         self._last = ((), ())  # (u_ref, u) of the last tick, copied into the stats by pop_stats
         self.total_fallbacks = 0
         self.total_uncertified = 0
+        self.u_max = tuple(spec.u_max)
 
     def reset(self) -> None:  # noqa: B027  (optional hook: a no-op by default)
         """Forget the episode's history (called by the env at every reset)."""
+
+    def _reset_solvers(self) -> None:
+        """Drop OSQP warm starts so that an episode does not depend on the previous one (reproducible
+        ``reset(seed=...)``); the solvers are set up again on first use."""
+        for name in ("_osqp", "_proj"):
+            solver = getattr(self, name, None)
+            if solver is None:
+                continue
+            if isinstance(solver, dict):
+                for s in solver.values():
+                    s.reset_warm_start()
+            else:
+                solver.reset_warm_start()
+
+    def _check_guarantee_config(self) -> None:
+        """Warn (once) if ``self.guarantee["certified_config"]`` is False, naming why."""
+        g = getattr(self, "guarantee", None) or {}
+        if not g.get("certified_config", False):
+            warn_guarantee(type(self).__name__, str(g.get("reason", "no reason recorded")), stacklevel=4)
+
+    def _brake_torque(self, dq) -> tuple[float, ...]:
+        """Joint-space full brake, -u_max_i sign(dq_i) (zero where dq_i = 0): it removes kinetic energy at
+        the largest rate the actuator allows. Used only when a formulation's math broke down (overflow,
+        a non-finite result) on an extreme state; such ticks are never certified."""
+        out = []
+        for w, um in zip(dq, self.u_max, strict=False):
+            out.append(-um if w > 0.0 else (um if w < 0.0 else 0.0))
+        return tuple(out)
 
     @abstractmethod
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
@@ -76,13 +137,32 @@ class SafetyFilter(ABC):
         uv = as_vector(u_ref, self.n, "u_ref")
         return np.array(self.filter_tick(qv.tolist(), dqv.tolist(), uv.tolist()))
 
-    def _record(self, u_ref, u, certified: bool, fallback: bool = False) -> None:
+    def _record(self, u_ref, u, certified: bool, fallback: bool = False, dq=None) -> tuple[float, ...]:
+        """Count the tick and return the torque to apply: ``u`` clipped to the actuator box (a clipped
+        component makes the tick uncertified); a non-finite ``u`` becomes :meth:`_brake_torque` of ``dq``
+        (or zero), uncertified. ``stats.peak_command`` keeps the largest |u_i| asked before the clip."""
         st = self.stats
         st.ticks += 1
         peak = 0.0
         changed = False
+        clipped = None
+        for i, b in enumerate(u):
+            um = self.u_max[i]
+            if not -um <= b <= um:  # beyond the box, or NaN
+                if clipped is None:
+                    clipped = list(u)
+                if b != b:
+                    clipped = list(self._brake_torque(dq) if dq is not None else (0.0,) * len(u))
+                    st.peak_command = math.inf
+                    break
+                if abs(b) > st.peak_command:
+                    st.peak_command = abs(b)
+                clipped[i] = um if b > um else -um
+        if clipped is not None:
+            u = tuple(clipped)
+            certified = False
         for a, b in zip(u_ref, u, strict=False):
-            if abs(a - b) > 1e-6 * (1.0 + abs(a)):
+            if not abs(a - b) <= 1e-6 * (1.0 + abs(a)):
                 changed = True
             if abs(b) > peak:
                 peak = abs(b)
@@ -96,11 +176,16 @@ class SafetyFilter(ABC):
             self.total_fallbacks += 1
         if peak > st.peak_torque:
             st.peak_torque = peak
+        if peak > st.peak_command:
+            st.peak_command = peak
         self._last = (u_ref, u)
+        return u
 
     def pop_stats(self) -> FilterStats:
         """Return the counters since the last call and start new ones."""
         st = self.stats
+        if st.peak_torque > st.peak_command:  # the fast paths count only the applied peak
+            st.peak_command = st.peak_torque
         if st.ticks:
             st.last_ref, st.last_u = tuple(self._last[0]), tuple(self._last[1])
         self.stats = FilterStats()

@@ -47,15 +47,27 @@ class ModelBasedFilter(SafetyFilter):
             from .osqp_backend import OSQPProjector
 
             self._proj = OSQPProjector(self.n, n_rows, u_max=self._box)
+        self.guarantee = {
+            "certified_config": False,
+            "reason": "formulation 'model-based' is the nominal-mass baseline: it assumes the masses "
+                      f"{self.nominal} kg and continuous feedback, so nothing is proven for the declared "
+                      f"mass range {spec.mass_range} and no tick is certified",
+            "conditions": {},
+        }
+        self._check_guarantee_config()
+
+    def reset(self) -> None:
+        self._reset_solvers()
 
     def _nominal_terms(self, q, dq):
         """(D_hat^-1 as rows, n_hat = C_hat qdot + G_hat) with the nominal masses; plain floats."""
         model = self.spec.model
-        basis = model.inertia_basis(q)
-        bias = model.bias_basis(q, dq)
+        D0, basis = model.inertia_basis(q)  # robot-model protocol: (known part, [one per scale])
+        b0, bias = model.bias_basis(q, dq)
         n = self.n
-        D = [[sum(m * float(A[i][j]) for m, A in zip(self.nominal, basis, strict=False)) for j in range(n)] for i in range(n)]
-        nh = [sum(m * float(b[i]) for m, b in zip(self.nominal, bias, strict=False)) for i in range(n)]
+        D = [[float(D0[i][j]) + sum(m * float(A[i][j]) for m, A in zip(self.nominal, basis, strict=False))
+              for j in range(n)] for i in range(n)]
+        nh = [float(b0[i]) + sum(m * float(b[i]) for m, b in zip(self.nominal, bias, strict=False)) for i in range(n)]
         if n == 1:
             return [[1.0 / D[0][0]]], nh
         if n == 2:
@@ -117,18 +129,19 @@ class ModelBasedFilter(SafetyFilter):
         return A, b, tuple(hs)
 
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
-        A, b, hs = self.compute_rows(q, dq)
-        fb = False
-        if self._proj is None:
-            sol = _solve(A, b, [float(v) for v in u_ref], self._box, 1.0)
-        else:
-            sol, fb = self._proj.solve(A, b, u_ref)
-        u = tuple(sol.x)
-        certified = sol.feasible and all(h >= 0.0 for h in hs)
-        if certified:
-            certified = all(abs(ui) <= um * (1 + 1e-9) for ui, um in zip(u, self.u_max, strict=False))
-        self._record(u_ref, u, certified, fb)
-        return u
+        try:
+            A, b, _ = self.compute_rows(q, dq)
+            fb = False
+            if self._proj is None:
+                sol = _solve(A, b, [float(v) for v in u_ref], self._box, 1.0)
+            else:
+                sol, fb = self._proj.solve(A, b, u_ref)
+            u = tuple(sol.x)
+        except (OverflowError, ZeroDivisionError, ValueError):  # an extreme state broke the float math
+            u, fb = self._brake_torque(dq), False
+        # the nominal model's condition (sol.feasible, h >= 0) proves nothing for the true masses: the
+        # tick is recorded uncertified; _record clips the torque to the actuator box
+        return self._record(u_ref, u, False, fb, dq)
 
 
 __all__ = ["ModelBasedFilter"]

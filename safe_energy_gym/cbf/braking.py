@@ -39,7 +39,7 @@ def max_face_acceleration(d0: float, v0: float, dt: float, a_b: float, eps: floa
     """
     if a_b <= 0.0:
         return -math.inf
-    h0 = d0 - eps - max(v0, 0.0) ** 2 / (2.0 * a_b)
+    h0 = d0 - eps - (v0 * v0 if v0 > 0.0 else 0.0) / (2.0 * a_b)
     target = decay_target(h0, lam, h_smooth)
     # (ii): h_end(A) = d0 - eps - v0 dt - A dt^2 / 2 - (v0 + A dt)_+^2 / (2 a_b) >= target
     r = d0 - eps - 0.5 * v0 * dt - target

@@ -57,19 +57,26 @@ def clf_row(e, de, Kp, Kd, k0: float, jinv_t=None) -> tuple[float, tuple[float, 
 
 @dataclass(frozen=True)
 class MFQPSolution:
-    """u (N m, shape (n,)), delta (CLF slack), case in {"none", "clf", "cbf", "clf+cbf"}."""
+    """u (N m, shape (n,)), delta (CLF slack), case in {"none", "clf", "cbf", "clf+cbf", "infeasible"};
+    feasible: False when the CBF row a.u <= s_max has no solution in floating point (a = 0 with
+    s_max < 0, or |s_max| / |a| beyond the float range): u is then the CLF-only solution, which ignores
+    the CBF row, and the caller must not treat it as safe."""
 
     u: tuple[float, ...]
     delta: float
     case: str
+    feasible: bool = True
 
 
 def solve_mfqp(psi0_clf: float, psi1_clf, a, s_max: float, p: float, u_ref=None) -> MFQPSolution:
     """Exact (MFQP) with reference torque: min ||u-u_ref||^2 + p delta^2 s.t. psi0 + psi1.u <= delta,
     a.u <= s_max (the CBF rows (54), (55) merged; a = 0 means no CBF restriction). Plain floats.
 
-    Always feasible (delta is free; the CBF half-space is non-empty unless a = 0 and s_max < 0, in which
-    case the CBF row is ignored - it cannot be influenced by u).
+    Feasible whenever the CBF half-space is non-empty in floating point (delta is free). It is empty
+    when a = 0 and s_max < 0, or when s_max < 0 and |s_max| / |a| overflows (e.g. a = [2e-308], s_max = -4:
+    no float u satisfies the row), and the solution is not computable when it lies near the float range
+    (e.g. a = [1e-300], s_max = -999): then the result has ``feasible=False``, case "infeasible", and the
+    CLF-only u (the CBF row cannot be met by any representable torque).
     """
     if not p > 0:
         raise InvalidParameterError(f"solve_mfqp: penalty p got {p!r}; expected p > 0 (Table III: 1000).")
@@ -79,10 +86,12 @@ def solve_mfqp(psi0_clf: float, psi1_clf, a, s_max: float, p: float, u_ref=None)
     av = [float(v) for v in a]
     ip = 1.0 / p
     na = math.hypot(*av) if av else 0.0
+    infeasible = False
     if na > 0.0 and math.isfinite(s_max / na):
         av = [v / na for v in av]  # unit normal: no under/overflow in |a|^2
         s_max = s_max / na
     else:
+        infeasible = s_max < 0.0  # a.u <= s_max cannot hold for any float u: say so, solve the CLF alone
         av = [0.0] * n
     # z = (u, d), d = sqrt(p) delta; CLF normal (c1, -1/sqrt(p)), beta -psi0; CBF normal (a, 0), beta s_max
     cc = sum(v * v for v in c1) + ip
@@ -90,6 +99,10 @@ def solve_mfqp(psi0_clf: float, psi1_clf, a, s_max: float, p: float, u_ref=None)
     g_c = psi0_clf + sum(x * y for x, y in zip(c1, ur, strict=False))  # CLF row value at z_ref (delta = 0)
     g_b = sum(x * y for x, y in zip(av, ur, strict=False)) - s_max
     tol = 1e-12
+    if infeasible:
+        lam = max(g_c, 0.0) / cc
+        return MFQPSolution(tuple(ui - lam * ci for ui, ci in zip(ur, c1, strict=False)), lam / p, "infeasible",
+                            False)
     if g_c <= tol * (1.0 + abs(psi0_clf)) and (aa == 0.0 or g_b <= tol * (1.0 + abs(s_max))):
         return MFQPSolution(tuple(ur), 0.0, "none")
     # (a) CLF active, eq. (56) generalised to u_ref: lambda = g_c / cc
@@ -117,6 +130,11 @@ def solve_mfqp(psi0_clf: float, psi1_clf, a, s_max: float, p: float, u_ref=None)
     c0 = psi0_clf + s_max * sum(x * y for x, y in zip(c1, av, strict=False))
     delta = (c0 + sum(x * y for x, y in zip(cvec, y_ref, strict=False))) / (1.0 + p * sum(v * v for v in cvec))
     u = [s_max * ai + yi - p * delta * ci for ai, yi, ci in zip(av, y_ref, cvec, strict=False)]
+    if not all(math.isfinite(v) for v in u) or not math.isfinite(delta):
+        # the solution lies beyond the float range (|s_max| / |a| near 1e308): report it, do not return NaN
+        lam = max(g_c, 0.0) / cc
+        return MFQPSolution(tuple(ui - lam * ci for ui, ci in zip(ur, c1, strict=False)), lam / p, "infeasible",
+                            False)
     return MFQPSolution(tuple(u), delta, "clf+cbf")
 
 

@@ -40,7 +40,6 @@ class OSQPProjector:
 
     def __init__(self, n_u: int, n_rows: int, *, slack_penalty: float | None = None, u_max=None,
                  eps: float = 1e-9, max_iter: int = 10000) -> None:
-        import osqp
         import scipy.sparse as sp
 
         if n_u < 1 or n_rows < 1:
@@ -74,18 +73,29 @@ class OSQPProjector:
         self._hi = hi
         self._ax = np.ones(self._nnz)
         self._q = np.zeros(self.k)
-        self.solver = osqp.OSQP()
-        with contextlib.redirect_stdout(io.StringIO()):
-            self.solver.setup(P, self._q, A, lo, hi, verbose=False, eps_abs=eps, eps_rel=eps,
-                              eps_prim_inf=1e-10, eps_dual_inf=1e-10, polishing=True,
-                              polish_refine_iter=10, warm_starting=True, max_iter=max_iter,
-                              check_termination=5)
+        self._setup_args = (P, A, lo, hi.copy(), dict(
+            verbose=False, eps_abs=eps, eps_rel=eps, eps_prim_inf=1e-10, eps_dual_inf=1e-10, polishing=True,
+            polish_refine_iter=10, warm_starting=True, max_iter=max_iter, check_termination=5))
         self._sink = io.StringIO()
-        core = getattr(self.solver, "_solver", None)
-        self._core = core if all(hasattr(core, a) for a in ("update_data_vec", "update_data_mat", "solve")) else None
+        self._setup()
         self.solves = 0
         self.fallbacks = 0
         self.last_status = ""
+
+    def _setup(self) -> None:
+        import osqp
+
+        P, A, lo, hi, kw = self._setup_args
+        self.solver = osqp.OSQP()
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.solver.setup(P, np.zeros(self.k), A, lo, hi, **kw)
+        core = getattr(self.solver, "_solver", None)
+        self._core = core if all(hasattr(core, a) for a in ("update_data_vec", "update_data_mat", "solve")) else None
+
+    def reset_warm_start(self) -> None:
+        """Set the solver up afresh (no warm start, initial rho): the next solves are bit-for-bit those of a
+        new projector, so an episode after ``reset(seed=s)`` does not depend on the previous one."""
+        self._setup()
 
     def solve(self, A, b, u_ref) -> tuple[QPSolution, bool]:
         """Solve for rows A (m, k), b (m,), reference u_ref (n_u,). Returns (solution, fallback)."""
@@ -119,6 +129,12 @@ class OSQPProjector:
         if k > n:
             q[n] = 0.0
         self.solves += 1
+        # OSQP's C code rejects non-finite data with a message on the process's stdout (which no Python
+        # redirect catches): validate first, and use the closed form (counted as a fallback) instead.
+        if not (_finite(q) and _finite(ax) and _finite(hi[:m])):
+            self.fallbacks += 1
+            self.last_status = "invalid data (non-finite)"
+            return _solve(rows, bb, ur, self.u_max, self.sw), True
         self._sink.seek(0)
         self._sink.truncate()
         core = self._core
@@ -156,6 +172,11 @@ class OSQPProjector:
             return QPSolution(tuple(xl), True, (), worst), False
         self.fallbacks += 1
         return _solve(rows, bb, ur, self.u_max, self.sw), True
+
+
+def _finite(arr) -> bool:
+    """All entries finite and within OSQP's range (|x| < 1e30, its infinity)."""
+    return bool(np.all(np.abs(arr) < 1e30))
 
 
 __all__ = ["OSQP_CHECK_TOL", "OSQPProjector"]

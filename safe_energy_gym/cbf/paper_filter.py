@@ -7,9 +7,11 @@
 - VelocityLimit, arm: (74) (with (VC)'s gamma and the nominal psi_hat_v, Corollary 2) as a half-space in
   joint torques; NOT a guarantee (Property 2 fails near singularities; psi_hat_v != psi_v) - see velocity.py.
 
-The paper's law is not torque-limited: an output with |u_i| > u_max_i is returned (the env clips) and
-counted as uncertified. Guarantee: continuous-time only (DESIGN.md section 3); at a fixed tick rate use
-the sampled-data formulation. Outside the safe set (some h_i <= 0, or h <= 0 for velocity) the barrier
+The paper's law is not torque-limited: an output with |u_i| > u_max_i is clipped to the actuator box
+(``stats.peak_command`` keeps what the law asked for). Guarantee: continuous-time only (DESIGN.md
+section 3): held over an actuator tick nothing is proven, so no tick is ever reported certified
+(``guarantee["certified_config"]`` is False, with a :class:`~safe_energy_gym.errors.GuaranteeWarning`);
+at a fixed tick rate use the sampled-data formulation. Outside the safe set (some h_i <= 0, or h <= 0 for velocity) the barrier
 is undefined: :meth:`filter_tick` returns the least-violating braking torque, uncertified;
 :meth:`project` raises :class:`OutsideSafeSetError`.
 """
@@ -109,11 +111,25 @@ class PaperFilter(SafetyFilter):
             self._proj = OSQPProjector(n, n_rows)
         b = self.bounds
         self._e_lo, self._e_hi, self._g_max = b.e_lo, b.e_hi, b.g_max
+        self.guarantee = {
+            "certified_config": False,
+            "reason": "formulation 'paper' has a continuous-time guarantee only (Theorems 1-2); held over an "
+                      f"actuator tick of {spec.tick_dt:g} s nothing is proven and no tick is certified. Use "
+                      "formulation='sampled' for a guarantee at a fixed tick rate.",
+            "conditions": {},
+        }
+        self._check_guarantee_config()
+
+    def reset(self) -> None:
+        self._reset_solvers()
 
     # ------------------------------------------------------------------ public
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
         """Filtered torque (N m) for state (q, dq) (rad, rad/s); plain floats, unvalidated hot path."""
-        return self._tick(q, dq, u_ref)
+        try:
+            return self._tick(q, dq, u_ref)
+        except (OverflowError, ZeroDivisionError, ValueError):  # an extreme state broke the float math
+            return self._record(u_ref, self._brake_torque(dq), False, False, dq)
 
     def project(self, q, dq, u_ref):
         """Validated entry: raises InvalidInputError (shape/NaN) or OutsideSafeSetError (h <= 0)."""
@@ -151,13 +167,9 @@ class PaperFilter(SafetyFilter):
         return sol.x, fb
 
     def _finish(self, u_ref, u, certified: bool, fallback: bool = False):
-        if certified:
-            for ui, um in zip(u, self.u_max, strict=False):
-                if abs(ui) > um:
-                    certified = False
-                    break
-        self._record(u_ref, u, certified, fallback)
-        return u
+        # ``certified`` is the paper's own (continuous-time) condition; held over a tick it proves nothing,
+        # so the tick is recorded uncertified; the torque is clipped to the actuator box by _record.
+        return self._record(u_ref, u, False, fallback)
 
     def _brake(self, u_ref, dq, inward):
         """Least-violating choice for rows with normal dq (minimise dq^T u in the box); at dq = 0 push inward."""

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 
+from .._validate import check_count, check_flag, check_real
 from ..errors import InvalidParameterError
 from .base import SafetyFilter
 from .braking import max_face_acceleration
@@ -82,14 +83,16 @@ class SampledArmFilter(SafetyFilter):
         super().__init__(spec, backend)
         if spec.n != 2 or not hasattr(spec.model, "jacobian"):
             raise InvalidParameterError("SampledArmFilter: expected the TwoLinkArm model (2 joints).")
-        if a_b <= 0 or not 0 < lam <= 1:
-            raise InvalidParameterError(f"a_b={a_b}, lam={lam}: expected a_b > 0 and 0 < lam <= 1.")
-        self.a_b, self.lam, self.eps_d, self.eps_v = a_b, lam, eps_d, eps_v
-        if not h_smooth > 0.0:
-            raise InvalidParameterError(f"h_smooth={h_smooth}: expected a positive distance (m).")
-        self.h_smooth = h_smooth
-        self.drift, self.identify, self.max_exchange = drift, identify, max_exchange
-        self.lam_v = lam_v
+        name = "SampledArmFilter."
+        self.a_b = check_real(a_b, name + "a_b (m/s^2)", 0.0, lo_open=True)
+        self.lam = check_real(lam, name + "lam", 0.0, 1.0, lo_open=True)
+        self.h_smooth = check_real(h_smooth, name + "h_smooth (m)", 0.0, lo_open=True)
+        self.eps_d = check_real(eps_d, name + "eps_d (m)", 0.0, 0.1)
+        self.eps_v = check_real(eps_v, name + "eps_v (m/s)", 0.0, 1.0)
+        self.drift = check_real(drift, name + "drift", 0.0, 100.0)
+        self.identify = check_flag(identify, name + "identify")
+        self.max_exchange = check_count(max_exchange, name + "max_exchange", 1, 1000)
+        self.lam_v = check_real(lam_v, name + "lam_v", 0.0, 1.0, lo_open=True)
         self.dt = spec.tick_dt
         self.l = spec.model.length
         self.g = spec.model.g
@@ -121,6 +124,8 @@ class SampledArmFilter(SafetyFilter):
         self.reset()
         self.guarantee = {
             "certified_config": False,  # see "what is NOT proven" in the module docstring
+            "reason": "the arm's within-tick drift margin, identification error margin and braking authority "
+                      "a_b are heuristic (measured safe in the adversarial bench, not proven)",
             "a_b": a_b,
             "tick_dt": self.dt,
             "u_max": self.U,
@@ -129,8 +134,10 @@ class SampledArmFilter(SafetyFilter):
             "proven": "exact worst case over the mass box of every face acceleration; rigorous cuts",
             "heuristic": "within-tick drift margin, identification error margin, braking authority a_b",
         }
+        self._check_guarantee_config()
 
     def reset(self) -> None:
+        self._reset_solvers()
         self.box = self.box0  # (m1_lo, m1_hi, m2_lo, m2_hi) kg
         self._prev = None
         self._tick_no = 0
@@ -268,17 +275,25 @@ class SampledArmFilter(SafetyFilter):
 
     # ---------------------------------------------------------------- the filter
     def _limits(self, q1, q2, w1, w2):
-        """The tick's functionals with their bounds: list of (f, rhs) meaning max_m L(u, m) <= rhs."""
+        """The tick's functionals with their bounds: (list of (f, rhs) meaning max_m L(u, m) <= rhs, s^2,
+        inside), inside: the tick starts in the invariant set (h_s >= 0 for every face, and
+        x_e_dot <= v_d - eps_v for the velocity limit)."""
         oc, s2, H, E2b2, J, jd, p, pd = self._tick_terms(q1, q2, w1, w2)
         dt, lv = self.dt, self.l
         speed = math.hypot(w1, w2)
         out = []
         specs = []
+        inside = True
+        inv_2ab = 0.5 / self.a_b
         for k, sig, bound in self.faces:
-            a_star = self._a_star(sig * (bound - p[k]), sig * pd[k])
-            specs.append((sig * J[k][0], sig * J[k][1], sig * jd[k], a_star))
+            d, v = sig * (bound - p[k]), sig * pd[k]
+            if not d - self.eps_d - (v * v * inv_2ab if v > 0.0 else 0.0) >= 0.0:
+                inside = False
+            specs.append((sig * J[k][0], sig * J[k][1], sig * jd[k], self._a_star(d, v)))
         if self.velocity is not None:
             k, v_max = self.velocity
+            if not pd[k] <= v_max - self.eps_v:
+                inside = False
             specs.append((J[k][0], J[k][1], jd[k], self.lam_v * (v_max - self.eps_v - pd[k]) / dt))
         for cx, cy, c0, a_star in specs:
             f = self._functional(cx, cy, c0, oc, s2, H, E2b2)
@@ -287,7 +302,7 @@ class SampledArmFilter(SafetyFilter):
             if a_star - e >= S:
                 continue  # cannot bind for any torque in the box and any mass
             out.append((f, a_star - e))
-        return out, s2
+        return out, s2, inside
 
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
         q1, q2, w1, w2 = q[0], q[1], dq[0], dq[1]
@@ -298,14 +313,27 @@ class SampledArmFilter(SafetyFilter):
             self._tick_no += 1
             if b[1] > b[0] * 1.05 or b[3] > b[2] * 1.05 or not self._tick_no & 7:
                 self._identify(q1, q2, w1, w2)
-        active, s2 = self._limits(q1, q2, w1, w2)
+        fallback = False
+        try:
+            u, certified, fallback = self._solve_tick(q1, q2, w1, w2, u_ref)
+        except (OverflowError, ZeroDivisionError, ValueError, FloatingPointError):
+            # an extreme state (e.g. speeds of 1e6 rad/s) broke the float math: brake, uncertified
+            u, certified = self._brake_torque(dq), False
+        u = self._record(u_ref, u, certified, fallback, dq)
+        self._prev = (q1, q2, w1, w2, u)
+        return u
+
+    def _solve_tick(self, q1, q2, w1, w2, u_ref):
+        """(u, certified, fallback) for one tick: cutting planes on the semi-infinite QP; when they fail,
+        the candidate with the least exact worst-case violation (:meth:`_least_violating`)."""
+        active, s2, inside = self._limits(q1, q2, w1, w2)
         U0, U1 = self.U
         rows = [(1.0, 0.0, U0), (-1.0, 0.0, U0), (0.0, 1.0, U1), (0.0, -1.0, U1)]
         x, y = min(max(u_ref[0], -U0), U0), min(max(u_ref[1], -U1), U1)
-        certified = True
         fallback = False
         backoff = 1e-4
         rounds = 0
+        converged = True
         # Cutting planes on the semi-infinite QP: every row is the exact constraint at one mass of the
         # box, so the projection onto the rows found so far is a relaxation; stop when the exact worst
         # case over the box (_worst) holds for the current point.
@@ -313,6 +341,8 @@ class SampledArmFilter(SafetyFilter):
             added = False
             for f, rhs in active:
                 val, (m1, m2) = self._worst(f, x, y, s2)
+                if val != val or rhs != rhs:
+                    raise FloatingPointError("non-finite worst case")
                 if val > rhs:
                     # the cut is tightened by a small back-off so that the cutting planes stop after
                     # finitely many rounds with a point that satisfies the exact constraint
@@ -323,20 +353,37 @@ class SampledArmFilter(SafetyFilter):
                 break
             rounds += 1
             if rounds > self.max_exchange:
-                certified = False  # not converged: the point is not proven admissible
+                converged = False  # not converged: the point is not proven admissible
                 self.not_converged += 1
                 break
             x, y, feas, fb = self._project(u_ref, rows)
             fallback = fallback or fb
             if not feas:
-                certified = False
+                converged = False
                 self.infeasible += 1
                 break
         self.exchange_rounds = max(self.exchange_rounds, rounds)
         u = (min(max(x, -U0), U0), min(max(y, -U1), U1))
-        self._prev = (q1, q2, w1, w2, u)
-        self._record(u_ref, u, certified, fallback)
-        return u
+        if converged:
+            return u, inside, fallback
+        u, worst = self._least_violating(active, s2, u, u_ref, (w1, w2))
+        return u, inside and worst <= 0.0, fallback
+
+    def _least_violating(self, active, s2, u_lv, u_ref, dq):
+        """(u, violation): among the cutting planes' last point, the agent's torque clipped to the box,
+        zero and the joint-space full brake, the one whose exact worst-case violation over the mass box,
+        max over the limits of (max_m L(u, m) - A*), is smallest (ties: the earlier one)."""
+        U0, U1 = self.U
+        cands = (u_lv, (min(max(u_ref[0], -U0), U0), min(max(u_ref[1], -U1), U1)), (0.0, 0.0),
+                 self._brake_torque(dq))
+        best, best_v = u_lv, math.inf
+        for c in cands:
+            v = -math.inf
+            for f, rhs in active:
+                v = max(v, self._worst(f, c[0], c[1], s2)[0] - rhs)
+            if v < best_v:
+                best, best_v = c, v
+        return best, best_v
 
     def _project(self, u_ref, rows):
         """Project u_ref onto the rows: exact 2-D closed form, or OSQP (fallback to it counted)."""

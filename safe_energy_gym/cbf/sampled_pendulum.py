@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import math
 
+from .._validate import check_flag, check_real
 from ..errors import InvalidParameterError
 from .base import SafetyFilter
 from .braking import decay_target, max_face_acceleration
@@ -90,14 +91,15 @@ class SampledPendulumFilter(SafetyFilter):
         super().__init__(spec, backend)
         if spec.n != 1:
             raise InvalidParameterError(f"SampledPendulumFilter: got a {spec.n}-DOF model; expected the pendulum.")
-        if not 0.0 < kappa < 1.0 or not 0.0 < lam <= 1.0:
-            raise InvalidParameterError(f"kappa={kappa}, lam={lam}: expected 0 < kappa < 1 and 0 < lam <= 1.")
-        self.kappa, self.lam, self.eps_d, self.eps_v, self.identify = kappa, lam, eps_d, eps_v, identify
-        if not h_smooth > 0.0:
-            raise InvalidParameterError(f"h_smooth={h_smooth}: expected a positive distance (rad).")
-        self.h_smooth = h_smooth
+        self.kappa = check_real(kappa, "SampledPendulumFilter.kappa", 0.0, 1.0, lo_open=True, hi_open=True)
+        self.lam = check_real(lam, "SampledPendulumFilter.lam", 0.0, 1.0, lo_open=True)
+        self.h_smooth = check_real(h_smooth, "SampledPendulumFilter.h_smooth (rad)", 0.0, lo_open=True)
+        self.eps_d = check_real(eps_d, "SampledPendulumFilter.eps_d (rad)", 0.0, 0.1)
+        self.eps_v = check_real(eps_v, "SampledPendulumFilter.eps_v (rad/s)", 0.0, 1.0)
+        self.identify = check_flag(identify, "SampledPendulumFilter.identify")
+        lam, h_smooth = self.lam, self.h_smooth
         # the largest (S3) target (1 - lam_eff) h0 over h0 (used by free_ticks)
-        self._target_max = (1.0 - lam) ** 2 * h_smooth / 4.0 if math.isfinite(h_smooth) else math.inf
+        self._target_max = (1.0 - lam) * (1.0 - lam) * h_smooth / 4.0
         self.dt = spec.tick_dt
         self.U = spec.u_max[0]
         self.gl = spec.model.g / spec.model.length
@@ -113,6 +115,7 @@ class SampledPendulumFilter(SafetyFilter):
         self._osqp = None
         self.reset()
         self.guarantee = self._check_guarantee()
+        self._check_guarantee_config()
 
     # ---- guarantee bookkeeping ----
     def _braking(self, w_lo: float, w_hi: float) -> float:
@@ -133,12 +136,34 @@ class SampledPendulumFilter(SafetyFilter):
         a_dt = (self.U * w_hi + self.gl) * dt
         fling = a_dt * dt + a_dt * a_dt / (2.0 * a_b) if a_b > 0.0 else math.inf
         brake = self.U * (w_lo - k) - self.gl - e_max  # worst-case deceleration of full braking
+        conds = {
+            "torque_monotone": (w_lo > k, w_lo, k, "w_lo > g w_hi dt^2 / 2 (1/kg): the face acceleration bound grows "
+                                "with the torque"),
+        }
         if self.position:
-            ok = a_b > 0.0 and w_lo > k and brake >= a_b and fling <= 0.5 * self.span
-        else:  # the velocity limit only needs full braking to decelerate every mass
-            ok = w_lo > k and brake > 0.0
+            conds["braking_authority"] = (brake >= a_b, brake, a_b, "U (w_lo - g w_hi dt^2/2) - g/L - e_max >= a_b (rad/s^2): "
+                                          "full braking decelerates every mass by a_b")
+            conds["no_fling"] = (fling <= 0.5 * self.span, 0.5 * self.span, fling, "A dt^2 + (A dt)^2 / (2 a_b) <= span / 2 (rad): one "
+                                 "braking tick cannot fling the pendulum past the opposite limit")
+            conds["positive_a_b"] = (a_b > 0.0, a_b, 0.0, "a_b = kappa (U w_lo - g/L) > 0 (rad/s^2): the actuator "
+                                     "out-brakes gravity for the heaviest mass")
+        else:
+            conds["braking_authority"] = (brake > 0.0, brake, 0.0, "U (w_lo - g w_hi dt^2/2) - g/L - e_max > 0 (rad/s^2): "
+                                          "full braking decelerates every mass")
+        conditions = {}
+        failing = []
+        for name, (holds, value, bound, why) in conds.items():
+            holds = bool(holds)
+            conditions[name] = {"holds": holds, "value": value, "bound": bound, "why": why}
+            if not holds:
+                failing.append(f"{name} fails ({why}; got {value:.4g} against {bound:.4g})")
+        ok = not failing
+        reason = "; ".join(failing) if failing else "every condition holds"
         return {
             "certified_config": bool(ok),
+            "reason": (f"tick_dt={dt:g} s, u_max={self.U:g} N m, mass_range={self.spec.mass_range}: " + reason
+                       + ("" if ok else ". Raise tick_hz or u_max, or narrow mass_range.")),
+            "conditions": conditions,
             "a_b": a_b,
             "tick_dt": dt,
             "u_max": self.U,
@@ -147,9 +172,11 @@ class SampledPendulumFilter(SafetyFilter):
             "initial_set": (
                 "|v toward each limit| <= sqrt(2 a_b (d - eps_d))" if self.position else "theta_dot <= v_d - eps_v"
             ),
+            "assumptions": "the plant follows (59) under zero-order hold, mass in mass_range, no disturbance",
         }
 
     def reset(self) -> None:
+        self._reset_solvers()
         self.w_lo, self.w_hi = self.w_range0
         self._set_interval(self.w_lo, self.w_hi)
         self._prev = None  # (theta, theta_dot, T) of the last tick
@@ -250,12 +277,12 @@ class SampledPendulumFilter(SafetyFilter):
             fast = True
             for d, v in ((self.upper - th, om), (th - self.lower, -om)):
                 h0 = d - self.eps_d - (v * v * inv if v > 0.0 else 0.0)
-                if d - self.eps_d - drop < decay_target(h0, self.lam, self.h_smooth):
+                if not d - self.eps_d - drop >= decay_target(h0, self.lam, self.h_smooth):  # NaN-safe
                     fast = False
                     break
         else:
             fast = om + self._a_abs_dt <= self.v_max - self.eps_v
-        if fast:
+        if fast:  # implies h_s >= 0 for every limit: the tick starts inside the safe set
             t = t_ref if -U <= t_ref <= U else (U if t_ref > U else -U)
             self._prev = (th, om, t)
             st = self.stats
@@ -308,28 +335,60 @@ class SampledPendulumFilter(SafetyFilter):
 
     def _project_slow(self, th: float, om: float, t_ref: float) -> tuple[float, ...]:
         U = self.U
-        t_lo, t_hi = self._interval(th, om)
-        lo, hi = max(t_lo, -U), min(t_hi, U)
         fallback = False
-        if lo <= hi:
-            certified = True
-            if self.backend == "osqp":
-                t, fallback = self._solve_osqp(t_ref, lo, hi)
+        try:
+            t_lo, t_hi = self._interval(th, om)
+            lo, hi = max(t_lo, -U), min(t_hi, U)
+            if lo <= hi:
+                certified = self._inside(th, om)
+                if self.backend == "osqp":
+                    t, fallback = self._solve_osqp(t_ref, lo, hi)
+                else:
+                    t = min(max(t_ref, lo), hi)
             else:
-                t = min(max(t_ref, lo), hi)
-        else:
-            # No admissible torque: brake for the face that needs it most (least violating).
-            certified = False
-            if t_hi < -U:
-                t = -U
-            elif t_lo > U:
-                t = U
-            else:
-                t = 0.5 * (t_lo + t_hi)
-        self._prev = (th, om, t)
-        out = (t,)
-        self._record((t_ref,), out, certified, fallback)
+                # No admissible torque: the candidate with the least exact worst-case violation.
+                certified = False
+                t = self._least_violating(th, om, t_ref, t_lo, t_hi)
+        except (OverflowError, ZeroDivisionError, ValueError):  # an extreme state broke the float math
+            certified, t = False, (-U if om > 0.0 else (U if om < 0.0 else 0.0))
+        out = self._record((t_ref,), (t,), certified, fallback, (om,))
+        self._prev = (th, om, out[0])
         return out
+
+    def _inside(self, th: float, om: float) -> bool:
+        """True if (theta, theta_dot) lies in the set the filter keeps invariant: h_s >= 0 of (S1) for
+        both faces (position), theta_dot <= v_d - eps_v (velocity)."""
+        if not self.position:
+            return om <= self.v_max - self.eps_v
+        inv = self._inv_2ab
+        for d, v in ((self.upper - th, om), (th - self.lower, -om)):
+            if not d - self.eps_d - (v * v * inv if v > 0.0 else 0.0) >= 0.0:
+                return False
+        return True
+
+    def _violation(self, t: float, th: float, om: float) -> float:
+        """Exact worst-case violation (rad/s^2) of the tick conditions by torque t: max over the limits of
+        A_f(t) - A*_f, A_f of (S2) over the whole mass interval and tick (<= 0: admissible)."""
+        s = math.sin(th)
+        big = 1e300  # keeps "no authority" (A* = -inf) comparable between candidates
+        if self.position:
+            up = self._accel(t, s, om) - max(self._face_a_star(self.upper - th, om), -big)
+            low = self._accel(-t, -s, om) - max(self._face_a_star(th - self.lower, -om), -big)
+            return max(up, low)
+        return self._accel(t, s, om) - max((self.v_max - self.eps_v - om) / self.dt, -big)
+
+    def _least_violating(self, th: float, om: float, t_ref: float, t_lo: float, t_hi: float) -> float:
+        """When no torque is admissible: among the interval's least-violating point, the agent's torque
+        clipped to the box, zero and full braking either way, the one whose exact worst-case violation
+        (:meth:`_violation`) is smallest (ties: the earlier one)."""
+        U = self.U
+        mid = -U if t_hi < -U else (U if t_lo > U else 0.5 * (t_lo + t_hi))
+        best, best_v = mid, math.inf
+        for t in (mid, min(max(t_ref, -U), U), 0.0, -U, U):
+            v = self._violation(t, th, om)
+            if v < best_v:
+                best, best_v = t, v
+        return best
 
     def _solve_osqp(self, t_ref: float, lo: float, hi: float) -> tuple[float, bool]:
         """The same 1-D QP min (T - T_ref)^2 s.t. lo <= T <= hi through OSQP (fallback counted)."""

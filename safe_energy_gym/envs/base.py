@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .._validate import as_vector, check_mass_range, check_nonnegative
+from .._validate import _short, as_vector, check_mass_range, check_nonnegative
 from ..cbf.spec import SafetySpec
 from ..errors import InvalidInputError, InvalidParameterError, MassOutsideRangeWarning, NonFiniteStateError
 from .render import Canvas, HumanWindow, check_pygame
@@ -259,7 +259,8 @@ class RobotEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode. ``options``: ``"mass"`` (kg; a scalar for every link, or one per link),
         ``"state"`` ((q, dq) in rad, rad/s), ``"target"`` (the task target). Returns (obs, info)."""
-        super().reset(seed=seed)
+        # Validate everything before any state changes (the RNG included): a rejected reset leaves the
+        # env exactly as it was, still usable.
         options = {} if options is None else options
         if not isinstance(options, dict):
             raise InvalidParameterError(f"options: got {type(options).__name__}; expected a dict or None.")
@@ -268,16 +269,23 @@ class RobotEnv(gym.Env):
             raise InvalidParameterError(
                 f"reset options: got unknown keys {unknown}; expected any of {list(self.RESET_OPTIONS)}."
             )
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise InvalidParameterError(f"seed: got {seed!r}; expected None or an integer >= 0.")
+        forced = {}
+        if options.get("mass") is not None:
+            forced["mass"] = self._check_mass_option(options["mass"])
+        if options.get("target") is not None:
+            forced["target"] = self._check_target(options["target"])
+        if options.get("state") is not None:
+            forced["state"] = self._check_state_option(options["state"])
+        super().reset(seed=seed)
         # Always draw in the same order so that options do not shift the random stream.
         masses = self._sample_masses()
         target = self._sample_target()
         qs, dqs = self._sample_state()
-        if options.get("mass") is not None:
-            masses = self._check_mass_option(options["mass"])
-        if options.get("target") is not None:
-            target = self._check_target(options["target"])
-        if options.get("state") is not None:
-            qs, dqs = self._check_state_option(options["state"])
+        masses = forced.get("mass", masses)
+        target = forced.get("target", target)
+        qs, dqs = forced.get("state", (qs, dqs))
         self._masses = masses
         self._target = target
         self._qs, self._dqs = qs, dqs
@@ -376,11 +384,11 @@ class RobotEnv(gym.Env):
             arr = np.asarray(action)
         except Exception as exc:  # ragged lists and the like
             raise InvalidInputError(
-                f"action: got {action!r}; expected a float array of shape ({n},). Pass np.asarray(a, np.float32)."
+                f"action: got {_short(action)}; expected a float array of shape ({n},). Pass np.asarray(a, np.float32)."
             ) from exc
         if arr.dtype.kind not in "fiu":
             raise InvalidInputError(
-                f"action: got dtype {arr.dtype} ({action!r}); expected a real (float) array of shape ({n},). "
+                f"action: got dtype {arr.dtype} ({_short(action)}); expected a real (float) array of shape ({n},). "
                 "Pass a numeric array, e.g. env.action_space.sample()."
             )
         if arr.ndim == 0 and n == 1:

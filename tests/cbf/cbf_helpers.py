@@ -21,6 +21,10 @@ ARM_VEL = VelocityLimit(0.5, axis=0)  # Table III
 MASS_RANGE = (0.1, 10.0)
 
 
+#: an actuator limit no law of the paper reaches: tests of the paper's math use it (the filters clip to u_max)
+UNLIMITED = 1e300
+
+
 def pend_spec(constraint, u_max: float = 200.0) -> SafetySpec:
     return SafetySpec(PEND, constraint, MASS_RANGE, u_max=(u_max,), nominal_masses=(1.0,))
 

@@ -49,7 +49,8 @@ def test_baseline_satisfies_its_hocbf_condition_along_true_dynamics_at_the_nomin
     nominal = np.array(spec.nominal_masses)
     for q, dq in zip(sampler(rng, 800), sample_speeds(rng, 800, model.n, hi=3.0), strict=False):
         u = f.filter_tick(q.tolist(), dq.tolist(), rng.uniform(-300, 300, model.n).tolist())
-        assert f.stats.uncertified == 0, "baseline QP unexpectedly infeasible with a large torque box"
+        assert f.stats.uncertified == f.stats.ticks  # the baseline proves nothing: never certified
+        assert max(abs(v) for v in u) < max(spec.u_max), "baseline QP unexpectedly at the torque box"
         for margin, scale in _hocbf_margins(f, model, limits, q, dq, u, nominal):
             assert margin >= -1e-8 * (1 + scale)
 

@@ -110,13 +110,13 @@ def test_failed_osqp_solve_falls_back_to_the_closed_form_and_is_counted():
     assert f.pop_stats().fallbacks == 1 and f.stats.fallbacks == 0
 
 
-def test_output_beyond_the_actuator_limit_is_returned_but_not_certified():
+def test_output_beyond_the_actuator_limit_is_clipped_and_not_certified():
     f = PaperFilter(SPECS["pend-pos"])
     (u,) = f.filter_tick([1.55], [3.0], [0.0])  # fast toward the limit: the paper's law brakes hard
-    assert abs(u) > 200.0 and f.stats.uncertified == 1 and f.stats.intervened == 1
-    assert f.stats.peak_torque == pytest.approx(abs(u))
+    assert u == -200.0 and f.stats.uncertified == 1 and f.stats.intervened == 1
+    assert f.stats.peak_torque == 200.0 and f.stats.peak_command > 200.0
     (u2,) = f.filter_tick([0.0], [0.0], [10.0])
-    assert u2 == 10.0 and f.stats.uncertified == 1 and f.stats.ticks == 2
+    assert u2 == 10.0 and f.stats.uncertified == 2 and f.stats.ticks == 2  # the paper proves nothing per tick
 
 
 def test_filter_output_depends_only_on_measured_history_not_on_the_true_mass():
@@ -159,8 +159,9 @@ def test_fast_float_path_equals_generic_model_path(model, limits, sampler):
     rng = np.random.default_rng(72)
     b = pendulum_bounds() if model.n == 1 else arm_bounds()
     duck = _DuckPendulum(model)
-    spec_fast = SafetySpec(model, limits, u_max=(1000.0,) * model.n, nominal_masses=(1.0,) * model.n_masses)
-    spec_gen = SafetySpec(duck, limits, u_max=(1000.0,) * model.n, nominal_masses=(1.0,) * model.n_masses)
+    # an actuator limit no law reaches: this compares the paper's math, not the clip
+    spec_fast = SafetySpec(model, limits, u_max=(1e300,) * model.n, nominal_masses=(1.0,) * model.n_masses)
+    spec_gen = SafetySpec(duck, limits, u_max=(1e300,) * model.n, nominal_masses=(1.0,) * model.n_masses)
     f_fast, f_gen = PaperFilter(spec_fast), PaperFilter(spec_gen, bounds=b, c=f_fast_c(model))
     for q, dq in zip(sampler(rng, 500), sample_speeds(rng, 500, model.n), strict=False):
         ur = rng.uniform(-300, 300, model.n).tolist()

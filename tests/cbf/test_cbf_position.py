@@ -11,6 +11,7 @@ from cbf_helpers import (
     ARM_BOX,
     PEND,
     PEND_LIMITS,
+    UNLIMITED,
     arm_spec,
     pend_spec,
     position_barrier_true,
@@ -89,8 +90,8 @@ def test_barrier_dot_eq20_matches_finite_difference_along_true_dynamics(model, l
 
 
 @pytest.mark.parametrize("model,limits,sampler,spec", [
-    (PEND, PEND_LIMITS, sample_pendulum_inside, pend_spec(PEND_LIMITS)),
-    (ARM, ARM_BOX, sample_arm_inside, arm_spec(ARM_BOX)),
+    (PEND, PEND_LIMITS, sample_pendulum_inside, pend_spec(PEND_LIMITS, u_max=UNLIMITED)),
+    (ARM, ARM_BOX, sample_arm_inside, arm_spec(ARM_BOX, u_max=UNLIMITED)),
 ], ids=IDS)
 def test_filtered_torque_satisfies_true_cbf_condition_for_all_masses(model, limits, sampler, spec):
     """Derived bounds, masses log-uniform in [0.1, 10] kg (each link), random u_ref: B_p_dot <= c h exactly."""
@@ -177,7 +178,7 @@ def test_table_ii_constants_violate_true_condition_at_10kg_near_the_boundary():
     w = sample_speeds(rng, N, 1, lo=1e-4, hi=0.05)
     counts = []
     for bounds in (PAPER_PENDULUM, pendulum_bounds()):
-        f = PaperFilter(pend_spec(PEND_LIMITS), bounds=bounds)
+        f = PaperFilter(pend_spec(PEND_LIMITS, u_max=UNLIMITED), bounds=bounds)
         bad = 0
         for i in range(N):
             u = f.filter_tick(th[i].tolist(), w[i].tolist(), [0.0])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -103,8 +105,20 @@ def test_mfqp_solution_is_feasible_and_a_fixed_point(data):
     assert all(np.isfinite(sol.u)) and np.isfinite(sol.delta)
     tol = 1e-7 * (1 + abs(psi0) + abs(s_max) + np.abs(u_ref).max() + np.abs(sol.u).max())
     assert psi0 + np.dot(psi1, sol.u) <= sol.delta * (1 + 1e-9) + tol * (1 + np.abs(psi1).sum())
-    assert np.dot(a, sol.u) <= s_max + tol * (1 + np.abs(a).sum())
     assert sol.delta >= -tol
+    if not sol.feasible:  # honest: the CBF row has no float solution (|s_max| / |a| overflows)
+        assert sol.case == "infeasible" and s_max < 0 and abs(s_max / math.hypot(*a)) > 1e250
+        return
+    assert np.dot(a, sol.u) <= s_max + tol * (1 + np.abs(a).sum())
+
+
+def test_mfqp_reports_a_numerically_infeasible_cbf_row_instead_of_ignoring_it():
+    """Found by hypothesis on a fresh clone: a = [2.2e-308], s_max = -4 needs u <= -1.8e308."""
+    sol = solve_mfqp(0.0, [0.0], [2.2e-308], -4.0, 1.0, [0.0])
+    assert not sol.feasible and sol.case == "infeasible" and np.isfinite(sol.u).all()
+    sol = solve_mfqp(0.0, [1.0], [0.0], -1.0, 1.0, [0.0])  # a = 0, s_max < 0: empty half-space
+    assert not sol.feasible
+    assert solve_mfqp(0.0, [1.0], [0.0], 1.0, 1.0, [0.0]).feasible  # a = 0, s_max >= 0: no restriction
 
 
 def test_projections_rescale_normals_whose_square_underflows():
