@@ -47,8 +47,8 @@ def _short(x, limit: int = 80) -> str:
 
 
 def _as_float(value, name: str, expected: str) -> float:
-    if isinstance(value, (bool, np.bool_)):
-        raise InvalidParameterError(f"{name}: got {value!r} (a bool); expected {expected}.")
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise InvalidParameterError(f"{name}: got {_short(value)} ({type(value).__name__}); expected {expected}.")
     try:
         return float(value)
     except OverflowError as exc:

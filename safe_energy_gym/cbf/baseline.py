@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from .._validate import check_positive
+from .._validate import check_flag, check_positive
 from ..models.arm import TwoLinkArm
 from ..models.pendulum import Pendulum
 from .base import SafetyFilter
@@ -40,7 +40,7 @@ class ModelBasedFilter(SafetyFilter):
         self.kind = spec.constraint.kind
         self.nominal = tuple(spec.nominal_masses)
         self.u_max = tuple(spec.u_max)
-        self._box = list(self.u_max) if torque_box else None
+        self._box = list(self.u_max) if check_flag(torque_box, "ModelBasedFilter.torque_box") else None
         n_rows = 2 * spec.constraint.dim if self.kind == "position" else 1
         self._proj = None
         if backend == "osqp":

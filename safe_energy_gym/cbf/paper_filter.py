@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from .._validate import as_vector, check_positive
+from .._validate import as_vector, check_positive, check_real
 from ..errors import InvalidParameterError, OutsideSafeSetError
 from ..models.arm import TwoLinkArm
 from ..models.bounds import InertiaBounds, arm_bounds, check_bounds, pendulum_bounds
@@ -71,10 +71,7 @@ class PaperFilter(SafetyFilter):
         if n not in (1, 2):
             raise InvalidParameterError(f"PaperFilter: got a model with n = {n}; expected n = 1 or 2 joints.")
         self.c = check_positive(PAPER_C[(n, self.kind)] if c is None else c, "PaperFilter.c")
-        g = float(gamma)
-        if not (math.isfinite(g) and 0.0 < g <= 1.0):
-            raise InvalidParameterError(f"PaperFilter.gamma: got {gamma!r}; expected 0 < gamma < 1 (Corollary 2).")
-        self.gamma = g
+        self.gamma = check_real(gamma, "PaperFilter.gamma (Corollary 2)", 0.0, 1.0, lo_open=True)
         self.u_max = tuple(spec.u_max)
         model = spec.model
         if self.kind == "position":

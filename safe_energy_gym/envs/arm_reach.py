@@ -131,7 +131,7 @@ class ArmReachEnv(RobotEnv):
     def _check_target(self, value) -> tuple[float, float]:
         try:
             arr = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise InvalidParameterError(
                 f"options['target']: got {value!r}; expected an end-effector target (x_t, y_t) in m."
             ) from exc
@@ -206,7 +206,7 @@ class ArmReachEnv(RobotEnv):
                 out = filt([q1, q2], [w1, w2], u_ref)
                 try:
                     u1, u2 = out
-                except (TypeError, ValueError):
+                except (TypeError, ValueError, OverflowError):
                     raise InvalidInputError(
                         f"torque filter: filter_tick returned {out!r}; expected a tuple of 2 floats (N m)."
                     ) from None

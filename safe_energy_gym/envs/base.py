@@ -50,7 +50,7 @@ def _check_torques(value, n: int, name: str) -> tuple[float, ...]:
     """A positive torque (N m) per joint: a scalar (same for every joint) or a sequence of n."""
     try:
         arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidParameterError(f"{name}: got {value!r}; expected a positive torque in N m or {n} of them.") from exc
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
@@ -409,7 +409,7 @@ class RobotEnv(gym.Env):
         k = int(self.model.n_masses)
         try:
             arr = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise InvalidParameterError(
                 f"options['mass']: got {value!r}; expected a mass in kg > 0 (or {k} of them, one per link)."
             ) from exc
@@ -435,7 +435,7 @@ class RobotEnv(gym.Env):
         n = self._n
         try:
             q, dq = value
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise InvalidParameterError(
                 f"options['state']: got {value!r}; expected a pair (q, dq) of arrays of shape ({n},) (rad, rad/s)."
             ) from exc

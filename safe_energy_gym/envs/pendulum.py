@@ -93,7 +93,7 @@ class PendulumEnv(RobotEnv):
     def _check_target(self, value) -> float:
         try:
             t = float(np.asarray(value, dtype=np.float64).reshape(()))
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise InvalidParameterError(
                 f"options['target']: got {value!r}; expected a target angle theta* in rad (a finite float)."
             ) from exc
@@ -146,7 +146,7 @@ class PendulumEnv(RobotEnv):
                 out = filt([th], [w], u_ref)
                 try:
                     (u,) = out
-                except (TypeError, ValueError):
+                except (TypeError, ValueError, OverflowError):
                     raise InvalidInputError(
                         f"torque filter: filter_tick returned {out!r}; expected a tuple of 1 float (N m)."
                     ) from None
