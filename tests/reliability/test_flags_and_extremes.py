@@ -217,10 +217,10 @@ def test_arm_fallback_has_the_least_exact_worst_case_violation_among_the_candida
             continue
         seen += 1
 
-        def worst(c):
+        def worst(c, active=active, s2=s2):
             return max(f._worst(fn, c[0], c[1], s2)[0] - rhs for fn, rhs in active)
 
-        def grid_worst(c):
+        def grid_worst(c, active=active, s2=s2):
             best = -math.inf
             for fn, rhs in active:
                 for m1 in grid:

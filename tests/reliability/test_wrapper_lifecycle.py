@@ -87,11 +87,11 @@ def test_a_rejected_first_reset_leaves_a_gym_make_env_usable_and_its_rng_untouch
     env = gym.make(env_id)
     with pytest.raises(SafeEnergyGymError):
         env.reset(seed=3, options=options)
-    obs, info = env.reset(seed=5)
+    obs, _ = env.reset(seed=5)
     out = env.step(env.action_space.sample())
     assert np.all(np.isfinite(out[0]))
     fresh = gym.make(env_id)
-    obs2, info2 = fresh.reset(seed=5)
+    obs2, _ = fresh.reset(seed=5)
     np.testing.assert_array_equal(obs, obs2)
     # a rejected reset without a seed does not advance the random stream either
     with pytest.raises(SafeEnergyGymError):
