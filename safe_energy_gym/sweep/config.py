@@ -21,6 +21,7 @@ Nothing here imports ray (a bad config fails before Ray starts). A config::
       plots: true                   # the evaluate command's PNGs in each run folder
     resources:
       cpus_per_trial: 1             # Ray CPUs reserved per trial (PPO runs on one torch thread)
+      gpus_per_trial: 0             # e.g. 0.5 with device: cuda
     max_concurrent: 2               # optional; --max-concurrent overrides it
 
 Keys not in ``grid`` or ``train`` take the per-env recipe's value (as ``safe-energy-gym train`` does).
@@ -47,7 +48,7 @@ TOP_KEYS = ("name", "grid", "train", "evaluate", "resources", "max_concurrent")
 TRAIN_KEYS = ("env", "constraint", "safety", "backend", "mass_range", "seed", "timesteps", "n_envs", "device",
               "torch_threads", "normalize_obs", "normalize_reward", "clip_obs", "checkpoint_every")
 EVAL_KEYS = ("masses", "episodes", "filters", "seed", "deterministic", "plots", "backend")
-RESOURCE_KEYS = ("cpus_per_trial",)
+RESOURCE_KEYS = ("cpus_per_trial", "gpus_per_trial")
 DEFAULT_EVALUATE = {"masses": [0.1, 0.3, 1.0, 3.0, 10.0], "episodes": 5, "filters": ["energy", "model-based", "none"],
                     "seed": 10_000, "deterministic": True, "plots": True, "backend": None}
 
@@ -78,12 +79,13 @@ class SweepConfig:
     grid_keys: tuple[str, ...]
     trials: tuple[TrialSpec, ...]
     cpus_per_trial: float = 1.0
+    gpus_per_trial: float = 0.0
     max_concurrent: int | None = None
     source: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"name": self.name, "grid_keys": list(self.grid_keys), "cpus_per_trial": self.cpus_per_trial,
-                "max_concurrent": self.max_concurrent, "source": self.source,
+                "gpus_per_trial": self.gpus_per_trial, "max_concurrent": self.max_concurrent, "source": self.source,
                 "trials": [t.id for t in self.trials]}
 
 
@@ -284,6 +286,9 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     cpus = res.get("cpus_per_trial", 1)
     if isinstance(cpus, bool) or not isinstance(cpus, (int, float)) or not cpus > 0:
         raise SweepConfigError(f"resources.cpus_per_trial: got {cpus!r}; expected a number > 0.")
+    gpus = res.get("gpus_per_trial", 0)
+    if isinstance(gpus, bool) or not isinstance(gpus, (int, float)) or not gpus >= 0:
+        raise SweepConfigError(f"resources.gpus_per_trial: got {gpus!r}; expected a number >= 0 (with device: cuda).")
     max_conc = data.get("max_concurrent")
     if max_conc is not None and (not isinstance(max_conc, int) or isinstance(max_conc, bool) or max_conc < 1):
         raise SweepConfigError(f"max_concurrent: got {max_conc!r}; expected an integer >= 1.")
@@ -310,9 +315,9 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     _check_buildable(trials)
     source = {"name": name, "grid": {k: [_jsonable(v) for v in vs] for k, vs in grid.items()},
               "train": {k: _jsonable(v) for k, v in fixed.items()}, "evaluate": evaluate,
-              "resources": {"cpus_per_trial": cpus}, "max_concurrent": max_conc}
+              "resources": {"cpus_per_trial": cpus, "gpus_per_trial": gpus}, "max_concurrent": max_conc}
     return SweepConfig(name=name, grid_keys=tuple(keys), trials=tuple(trials), cpus_per_trial=float(cpus),
-                       max_concurrent=max_conc, source=source)
+                       gpus_per_trial=float(gpus), max_concurrent=max_conc, source=source)
 
 
 def _check_buildable(trials) -> None:

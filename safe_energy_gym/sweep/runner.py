@@ -191,7 +191,10 @@ def run_sweep(config: SweepConfig, out, address: str | None = None, max_concurre
             specs = [{**t.to_dict(), "dir": str(trial_dir(out, t.id))} for t in pending]
             from .trial import tune_trainable
 
-            trainable = tune.with_resources(tune_trainable, {"cpu": config.cpus_per_trial})
+            resources = {"cpu": config.cpus_per_trial}
+            if config.gpus_per_trial:
+                resources["gpu"] = config.gpus_per_trial
+            trainable = tune.with_resources(tune_trainable, resources)
             tuner = tune.Tuner(
                 trainable,
                 param_space={"trial": tune.grid_search(specs)},

@@ -66,7 +66,13 @@ def _set_aside(trial_dir: Path) -> None:
     k = 1
     while (trial_dir / f"{RUN_DIR}.prev-{k}").exists() or (trial_dir / f"trial.prev-{k}.json").exists():
         k += 1
-    if run.exists():
+    if run.is_dir():
+        from ..agents.storage import lock_run_dir
+
+        # refuses (RunDirBusyError) while another process still trains in it
+        with lock_run_dir(run, exclusive=True, what="sweep"):
+            os.replace(run, trial_dir / f"{RUN_DIR}.prev-{k}")
+    elif run.exists():
         os.replace(run, trial_dir / f"{RUN_DIR}.prev-{k}")
     if rec.exists():
         os.replace(rec, trial_dir / f"trial.prev-{k}.json")
@@ -119,7 +125,7 @@ def run_trial(spec: dict, trial_dir) -> dict:
         t_eval = time.perf_counter()
         result = evaluate(run_dir, masses=ev["masses"], episodes=ev["episodes"], filters=ev["filters"],
                           seed=ev["seed"], backend=ev.get("backend"), deterministic=ev["deterministic"],
-                          trace_episodes=1 if ev.get("plots") else 0)
+                          trace_episodes=3 if ev.get("plots") else 0)
         write_results(result, run_dir)
         if ev.get("plots"):
             from ..agents.deps import MissingDependencyError
