@@ -129,3 +129,30 @@ def test_osqp_backend_gives_bit_identical_episodes_after_reset_with_the_same_see
     assert first == again
     fresh = _episode(_wrapped(env_id, formulation=formulation, backend="osqp"), Outward(), 15, seed=4)
     assert first == fresh
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_osqp_backend_prints_nothing_even_on_degenerate_data(env_id, formulation, capfd):
+    """OSQP's C code printed "ERROR in osqp_update_data_vec: Problem data validation." to the process's
+    stdout for non-finite data; the data is now validated before update (closed form, counted)."""
+    from safe_energy_gym.cbf import make_filter
+
+    env = gym.make(env_id).unwrapped
+    f = make_filter(formulation, env.safety_spec, backend="osqp")
+    n = env.model.n
+    for v in (1e4, 1e100, 1e300, -1e300):
+        u = f.filter_tick([0.1] * n, [v] * n, [1e300] * n)
+        assert all(np.isfinite(u))
+    out, err = capfd.readouterr()
+    assert "ERROR" not in out and "ERROR" not in err
+
+
+def test_property_tests_are_derandomized_by_default():
+    """The suite gives the same result twice on a fresh clone: hypothesis runs derandomized, no database."""
+    import os
+
+    from hypothesis import settings
+
+    if os.environ.get("HYPOTHESIS_PROFILE", "deterministic") == "deterministic":
+        assert settings().derandomize and settings().database is None
