@@ -27,7 +27,8 @@ GRID_MASSES = (0.1, 0.3, 1.0, 3.0, 10.0)
 
 @dataclass
 class EpisodeResult:
-    """One episode: violation_steps (steps with cost 1), h_min, peak_torque (N m), interventions
+    """One episode: violation_steps (steps with cost 1), h_min, peak_torque (N m, the largest torque the
+    filter asked for, before the actuator clip), interventions
     (share of steps where the filter changed the torque), uncertified (ticks), fallbacks, diverged
     (the state became non-finite: counted as a violation)."""
 
@@ -81,7 +82,7 @@ def run_episode(env: gym.Env, policy, *, seed: int, mass, steps: int) -> Episode
         h_min = min(h_min, info["h_min"])
         s = info.get("safety")
         if s is not None:
-            peak = max(peak, s["peak_torque"])
+            peak = max(peak, s.get("peak_command", s["peak_torque"]))  # what the formulation asked for
             interv += bool(s["intervened"])
             unc += s["uncertified_ticks"]
             fb += s["fallbacks"]

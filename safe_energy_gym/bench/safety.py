@@ -67,7 +67,7 @@ def run(quick: bool = False, n_random: int | None = None, steps: int | None = No
 def format_table(rows: list[dict]) -> str:
     """Markdown table of :func:`run`'s rows."""
     head = ("| env | constraint | filter | episodes | violating episodes | violating steps | min h | "
-            "peak torque (N m) | intervention rate | uncertified ticks | fallbacks |")
+            "peak command (N m) | intervention rate | uncertified ticks | fallbacks |")
     lines = [head, "|" + "---|" * 11]
     for r in rows:
         lines.append(
