@@ -138,3 +138,21 @@ def test_numeric_settings_accept_their_whole_valid_range():
         assert make_filter("sampled", spec, kappa=kappa).kappa == kappa
     assert make_filter("sampled", spec, lam=1.0, eps_d=0.0, identify=False).lam == 1.0
     assert math.isfinite(make_filter("sampled", _spec(ARM), max_exchange=np.int64(3), a_b=2.0).a_b)
+
+
+@pytest.mark.parametrize("axis", [1, 5, 100])
+def test_a_velocity_limit_on_an_axis_the_model_does_not_have_is_rejected(axis):
+    from safe_energy_gym.cbf import SafetySpec, VelocityLimit
+    from safe_energy_gym.models import Pendulum
+
+    with pytest.raises(InvalidParameterError, match="axis"):
+        SafetySpec(Pendulum(), VelocityLimit(0.65, axis=axis))
+
+
+@pytest.mark.parametrize("bad", [(1, 2, 3), ((0.1, 10.0), (0.1, 10.0)), "0.1-10"])
+def test_a_spec_mass_range_of_the_wrong_shape_is_rejected(bad):
+    from safe_energy_gym.cbf import PositionLimits, SafetySpec
+    from safe_energy_gym.models import Pendulum
+
+    with pytest.raises(InvalidParameterError, match="mass_range"):
+        SafetySpec(Pendulum(), PositionLimits((-1.0,), (1.0,)), bad)
