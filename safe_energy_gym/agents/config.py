@@ -159,6 +159,9 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         """Check every field's type and range (a config.json may have been edited or damaged)."""
+        if not isinstance(self.env_id, str) or self.env_id not in ENV_ALIASES:
+            raise InvalidParameterError(f"env_id: got {self.env_id!r}; expected one of {PENDULUM_ID}, {ARM_ID} "
+                                        "(or pendulum, arm).")
         object.__setattr__(self, "env_id", resolve_env_id(self.env_id))
         _choice(self.constraint, CONSTRAINTS, "constraint", "--constraint")
         _choice(self.safety, SAFETY_CHOICES, "safety", "--safety")

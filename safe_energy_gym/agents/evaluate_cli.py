@@ -71,22 +71,22 @@ def run_cli(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else run_dir
     check_can_create(out)
     same = out.exists() and os.path.samefile(out, run_dir)
-    created = None
-    try:
-        with contextlib.ExitStack() as locks:
-            # the run is read under a shared lock (exclusive when the eval files go into it) for the whole command
-            locks.enter_context(lock_run_dir(run_dir, exclusive=same, what="evaluate"))
-            from .evaluate import load_agent
+    with contextlib.ExitStack() as locks:
+        # the run is read under a shared lock (exclusive when the eval files go into it) for the whole command
+        locks.enter_context(lock_run_dir(run_dir, exclusive=same, what="evaluate"))
+        from .evaluate import load_agent
 
-            agent = load_agent(run_dir, device=args.device)  # every file checked before anything is written
-            if not same:
-                created = make_dirs(out)
-                locks.enter_context(lock_run_dir(out, exclusive=True, what="evaluate --out"))
+        agent = load_agent(run_dir, device=args.device)  # every file checked before anything is written
+        created = None
+        if not same:
+            created = make_dirs(out)
+            locks.enter_context(lock_run_dir(out, exclusive=True, what="evaluate --out"))
+        try:
             check_writable(out)
             return _evaluate_locked(args, run_dir, out, agent)
-    except BaseException:
-        remove_created_dirs(out, created)  # only if still empty
-        raise
+        except BaseException:
+            remove_created_dirs(out, created)  # only if still empty
+            raise
 
 
 def _evaluate_locked(args: argparse.Namespace, run_dir: Path, out: Path, agent) -> int:

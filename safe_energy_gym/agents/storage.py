@@ -112,6 +112,13 @@ def lock_run_dir(path, exclusive: bool = True, what: str = "train"):
         return
     try:
         _flock(fd, exclusive, path, what)
+        try:
+            now = os.stat(path)
+        except OSError:
+            now = None
+        if now is None or (now.st_dev, now.st_ino) != key:
+            raise RunDirBusyError(f"{what}: {path} was removed or replaced by another process while this one "
+                                  "opened it; run the command again.")
     except BaseException:
         os.close(fd)
         raise
@@ -161,16 +168,22 @@ def check_can_create(path, flag: str = "--out") -> None:
 
 
 def make_dirs(path, flag: str = "--out") -> Path | None:
-    """Create the folder ``path`` (and its parents); return the topmost folder created (None: existed)."""
+    """Create the folder ``path`` (and its parents); return the topmost folder this call created (None: it
+    existed, or another process created it first)."""
     path = Path(path)
     check_can_create(path, flag)
+    missing = [p for p in (path, *path.parents) if not p.exists()]
     top = None
-    for p in (path, *path.parents):
-        if p.exists():
-            break
-        top = p
     try:
-        path.mkdir(parents=True, exist_ok=True)
+        for p in reversed(missing):
+            try:
+                p.mkdir()
+            except FileExistsError:
+                if not p.is_dir():
+                    raise
+                continue
+            if top is None:
+                top = p
     except OSError as exc:
         raise RunDirError(f"{flag}: cannot create the folder {path} ({_one_line(exc)}); choose another {flag} "
                           "(a folder you can write to).") from exc
@@ -178,7 +191,10 @@ def make_dirs(path, flag: str = "--out") -> Path | None:
 
 
 def remove_created_dirs(path, top) -> None:
-    """Remove the empty folders from ``path`` up to ``top`` (what :func:`make_dirs` created); never a file."""
+    """Remove the empty folders from ``path`` up to ``top`` (what :func:`make_dirs` created); never a file.
+
+    Call it while holding ``path``'s exclusive lock, so no other process is using the folder.
+    """
     if top is None:
         return
     path, top = Path(path), Path(top)
@@ -310,6 +326,7 @@ def _damaged(what: str, path: Path, detail: str, fix: str | None = None) -> RunD
     fix = fix or ("restore it from a copy of the run folder, or start a new run with another --out "
                   "(the folder was left unchanged)" if "train" in what else
                   "restore it from a copy of the run folder, or train a new run")
+    detail = " ".join(str(detail).split())  # one line, whatever the detail (numpy reprs wrap)
     return RunDirError(f"{what}: {path} is damaged or not from `safe-energy-gym train` ({detail}); {fix}.")
 
 
@@ -474,7 +491,9 @@ def env_spaces(config: TrainConfig):
     """(observation space, action space) of the env ``config`` describes (built and closed)."""
     from .envs import make_env_from_config
 
-    env = make_env_from_config(config)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # only the spaces are used; training or evaluating warns where it matters
+        env = make_env_from_config(config)
     try:
         return env.observation_space, env.action_space
     finally:

@@ -152,16 +152,16 @@ def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = T
 
         raise InvalidParameterError("--device cuda: torch sees no CUDA device here; pass --device cpu (or auto).")
     created = None if resume else make_dirs(out)
-    try:
-        with lock_run_dir(out, exclusive=True, what=what):
+    with lock_run_dir(out, exclusive=True, what=what):
+        try:
             check_out_dir_for_training(out, resume)  # again, now that no other process can change it
             folder = load_run(out, what, config) if resume else None
             check_writable(out)
             remove_stale_temporaries(out)
             return _train_locked(config, out, folder, progress_bar, verbose, log)
-    except BaseException:
-        remove_created_dirs(out, created)  # only if still empty: a failure before anything was written
-        raise
+        except BaseException:
+            remove_created_dirs(out, created)  # only if still empty: a failure before anything was written
+            raise
 
 
 def _train_locked(config: TrainConfig, out: Path, folder, progress_bar: bool, verbose: int, log) -> dict:
