@@ -3,13 +3,15 @@
 Nothing here imports ray (a bad config fails before Ray starts). A config::
 
     name: pendulum-filters          # optional, shown in sweep.md
-    grid:                           # every combination of these lists is one trial
+    grid:                           # every combination of these lists is one trial (or a list of
+                                    # such mappings: the union of their grids)
       env: [pendulum]
       constraint: [position, velocity]
       safety: [energy, none]
       mass_range: [[0.1, 10.0]]     # a list of [min, max] pairs (kg)
       seed: [0, 1, 2]
       ppo.learning_rate: [1.0e-3]   # PPO settings as ppo.<field>
+      evaluate.episodes: [5]        # evaluate's settings as evaluate.<key>
     train:                          # the same for every trial (TrainConfig fields; ppo as a mapping)
       timesteps: 20000
       n_envs: 2
@@ -37,6 +39,7 @@ import itertools
 import json
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,7 +166,10 @@ def _flatten_train(section: dict, where: str) -> dict:
             continue
         out[str(key)] = value
     for key in out:
-        if key.startswith("ppo."):
+        if key.startswith("evaluate.") and where.startswith("grid"):
+            if key[9:] not in EVAL_KEYS:
+                raise SweepConfigError(f"{where}: unknown key {key!r}; expected evaluate.<one of {', '.join(EVAL_KEYS)}>.")
+        elif key.startswith("ppo."):
             if key[4:] not in ppo_fields:
                 raise SweepConfigError(f"{where}: unknown PPO setting {key!r}; expected ppo.<one of {', '.join(ppo_fields)}>.")
         elif key not in TRAIN_KEYS:
@@ -259,19 +265,24 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
         raise SweepConfigError(f"{where}: unknown keys {bad}; expected only {', '.join(TOP_KEYS)}.")
     name = str(data.get("name") or "sweep")
     grid_raw = data.get("grid")
-    if not isinstance(grid_raw, dict) or not grid_raw:
+    subgrids = grid_raw if isinstance(grid_raw, list) else [grid_raw]
+    if not subgrids or any(not isinstance(g, dict) or not g for g in subgrids):
         raise SweepConfigError(f"{where}: got grid = {grid_raw!r}; expected a mapping of keys to lists, "
-                               "e.g. grid: {safety: [energy, none], seed: [0, 1]}.")
+                               "e.g. grid: {safety: [energy, none], seed: [0, 1]} (or a list of such mappings).")
     train_raw = data.get("train") or {}
     if not isinstance(train_raw, dict):
         raise SweepConfigError(f"train: got {train_raw!r}; expected a mapping of TrainConfig fields.")
-    grid = {k: _list(v, f"grid.{k}") for k, v in _flatten_train(grid_raw, "grid").items()}
     fixed = _flatten_train(train_raw, "train")
-    both = sorted(set(grid) & set(fixed))
-    if both:
-        raise SweepConfigError(f"keys {both} are both in grid and train; keep each in one of them.")
-    if "mass_range" in grid:
-        grid["mass_range"] = _mass_ranges(grid["mass_range"], "grid")
+    grids = []
+    for i, g in enumerate(subgrids):
+        at = "grid" if len(subgrids) == 1 else f"grid[{i}]"
+        grid = {k: _list(v, f"{at}.{k}") for k, v in _flatten_train(g, at).items()}
+        both = sorted(set(grid) & set(fixed))
+        if both:
+            raise SweepConfigError(f"keys {both} are both in {at} and train; keep each in one of them.")
+        if "mass_range" in grid:
+            grid["mass_range"] = _mass_ranges(grid["mass_range"], at)
+        grids.append(grid)
     if "mass_range" in fixed:
         if not (isinstance(fixed["mass_range"], list) and len(fixed["mass_range"]) == 2):
             raise SweepConfigError(f"train.mass_range: got {fixed['mass_range']!r}; expected [min, max] in kg.")
@@ -279,7 +290,7 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     ev_raw = data.get("evaluate") or {}
     if not isinstance(ev_raw, dict):
         raise SweepConfigError(f"evaluate: got {ev_raw!r}; expected a mapping (masses, episodes, filters, ...).")
-    evaluate = _check_evaluate(ev_raw)
+    evaluate_all = _check_evaluate(ev_raw)
     res = data.get("resources") or {}
     if not isinstance(res, dict) or set(res) - set(RESOURCE_KEYS):
         raise SweepConfigError(f"resources: got {res!r}; expected a mapping with {', '.join(RESOURCE_KEYS)}.")
@@ -293,28 +304,33 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     if max_conc is not None and (not isinstance(max_conc, int) or isinstance(max_conc, bool) or max_conc < 1):
         raise SweepConfigError(f"max_concurrent: got {max_conc!r}; expected an integer >= 1.")
 
-    keys = list(grid)
+    keys = list(dict.fromkeys(k for grid in grids for k in grid))
     trials, seen = [], {}
-    for combo in itertools.product(*(grid[k] for k in keys)):
-        params = dict(zip(keys, combo))
-        try:
-            cfg = build_train_config({**fixed, **params})
-        except SweepConfigError:
-            raise
-        except (_Base, TypeError) as exc:
-            shown = ", ".join(f"{k}={_show(v)}" for k, v in params.items())
-            raise SweepConfigError(f"trial {{{shown}}}: {_one_line(exc)}") from exc
-        tdict = cfg.to_dict()
-        digest = hashlib.sha1(json.dumps({"train": tdict, "evaluate": evaluate}, sort_keys=True).encode()).hexdigest()[:8]
-        tid = "-".join([_slug_part(k, v) for k, v in params.items()] + [digest])
-        if tid in seen:
-            raise SweepConfigError(f"grid: two grid points give the same trial ({tid}); remove the duplicate value.")
-        seen[tid] = True
-        trials.append(TrialSpec(id=tid, params={k: _jsonable(v) for k, v in params.items()}, train=tdict,
-                                evaluate=evaluate))
+    for grid in grids:
+        for combo in itertools.product(*grid.values()):
+            params = dict(zip(grid, combo))
+            ev_over = {k[9:]: v for k, v in params.items() if k.startswith("evaluate.")}
+            evaluate = _check_evaluate({**ev_raw, **ev_over}) if ev_over else evaluate_all
+            try:
+                cfg = build_train_config({**fixed, **{k: v for k, v in params.items() if not k.startswith("evaluate.")}})
+            except SweepConfigError:
+                raise
+            except (_Base, TypeError) as exc:
+                shown = ", ".join(f"{k}={_show(v)}" for k, v in params.items())
+                raise SweepConfigError(f"trial {{{shown}}}: {_one_line(exc)}") from exc
+            tdict = cfg.to_dict()
+            digest = hashlib.sha1(json.dumps({"train": tdict, "evaluate": evaluate},
+                                             sort_keys=True).encode()).hexdigest()[:8]
+            tid = "-".join([_slug_part(k, v) for k, v in params.items()] + [digest])
+            if tid in seen:
+                raise SweepConfigError(f"grid: two grid points give the same trial ({tid}); remove the duplicate.")
+            seen[tid] = True
+            trials.append(TrialSpec(id=tid, params={k: _jsonable(v) for k, v in params.items()}, train=tdict,
+                                    evaluate=evaluate))
     _check_buildable(trials)
-    source = {"name": name, "grid": {k: [_jsonable(v) for v in vs] for k, vs in grid.items()},
-              "train": {k: _jsonable(v) for k, v in fixed.items()}, "evaluate": evaluate,
+    shown_grids = [{k: [_jsonable(v) for v in vs] for k, vs in grid.items()} for grid in grids]
+    source = {"name": name, "grid": shown_grids if isinstance(grid_raw, list) else shown_grids[0],
+              "train": {k: _jsonable(v) for k, v in fixed.items()}, "evaluate": evaluate_all,
               "resources": {"cpus_per_trial": cpus, "gpus_per_trial": gpus}, "max_concurrent": max_conc}
     return SweepConfig(name=name, grid_keys=tuple(keys), trials=tuple(trials), cpus_per_trial=float(cpus),
                        gpus_per_trial=float(gpus), max_concurrent=max_conc, source=source)
@@ -333,7 +349,9 @@ def _check_buildable(trials) -> None:
             continue
         done.add(key)
         try:
-            check_buildable(TrainConfig.from_dict(t.train))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # e.g. the arm filter's GuaranteeWarning: the trial shows it
+                check_buildable(TrainConfig.from_dict(t.train))
         except SafeEnergyGymError as exc:
             raise SweepConfigError(f"trial {t.id}: {_one_line(exc)}") from exc
 

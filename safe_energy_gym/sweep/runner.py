@@ -199,7 +199,7 @@ def run_sweep(config: SweepConfig, out, address: str | None = None, max_concurre
                 trainable,
                 param_space={"trial": tune.grid_search(specs)},
                 tune_config=tune.TuneConfig(max_concurrent_trials=max_concurrent, trial_name_creator=_trial_name,
-                                            trial_dirname_creator=_trial_name),
+                                            trial_dirname_creator=_trial_name, reuse_actors=True),
                 run_config=tune.RunConfig(
                     name="tune-" + datetime.now().strftime("%Y%m%d-%H%M%S-%f"), storage_path=str(out / RAY_DIR),
                     failure_config=tune.FailureConfig(max_failures=0, fail_fast=False), verbose=0,
