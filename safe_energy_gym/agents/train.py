@@ -143,7 +143,6 @@ def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = T
         check_out_dir_for_training(out, resume)
     else:
         check_can_create(out)
-    check_buildable(config)  # fails on an unsupported env/filter combination before anything is written
     import_sb3(config.torch_threads)
     import torch
 
@@ -151,6 +150,8 @@ def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = T
         from ..errors import InvalidParameterError
 
         raise InvalidParameterError("--device cuda: torch sees no CUDA device here; pass --device cpu (or auto).")
+    if not resume:  # (on resume, load_run builds the env: a damaged folder is reported before any env warning)
+        check_buildable(config)  # fails on an unsupported env/filter combination before anything is written
     created = None if resume else make_dirs(out)
     with lock_run_dir(out, exclusive=True, what=what):
         try:
