@@ -81,7 +81,8 @@ def lock_run_dir(path, exclusive: bool = True, what: str = "train"):
     The lock is ``flock`` on the folder itself (no lock file): exclusive for a writer, shared for a
     reader; it never waits. The kernel releases it when the holder exits, however it exits (also on
     SIGKILL), so a killed process never leaves a stale lock. Re-entrant within a process (a shared
-    lock held here is upgraded when an exclusive one is asked for). A no-op where ``fcntl`` is missing.
+    lock held here is upgraded when an exclusive one is asked for; threads of one process share its locks).
+    A no-op where ``fcntl`` is missing (Windows).
     """
     path = Path(path)
     if fcntl is None:  # pragma: no cover
@@ -135,21 +136,12 @@ def _flock(fd: int, exclusive: bool, path: Path, what: str) -> None:
         fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
     except BlockingIOError as exc:
         raise RunDirBusyError(
-            f"{what}: {path} is in use by another process (a `safe-energy-gym train` of it, or an `evaluate` "
-            "writing into it, holds its lock); wait for that process to finish, or choose another folder."
+            f"{what}: {path} is in use by another process (a `safe-energy-gym train` or `evaluate` of it holds "
+            "its lock); wait for that process to finish, or choose another folder."
         ) from exc
     except OSError as exc:  # e.g. a file system without flock
         raise RunDirError(f"{what}: cannot lock {path} ({_one_line(exc)}); use a folder on a local file "
                           "system.") from exc
-
-
-def is_locked_here(path) -> bool:
-    """Whether this process holds a lock on the folder ``path``."""
-    try:
-        st = os.stat(path)
-    except OSError:
-        return False
-    return (st.st_dev, st.st_ino) in _HELD
 
 
 # --- creating and writing into folders ---------------------------------------------------------------
