@@ -143,7 +143,7 @@ class SampledPendulumFilter(SafetyFilter):
         if self.position:
             conds["braking_authority"] = (brake >= a_b, brake, a_b, "U (w_lo - g w_hi dt^2/2) - g/L - e_max >= a_b (rad/s^2): "
                                           "full braking decelerates every mass by a_b")
-            conds["no_fling"] = (fling <= 0.5 * self.span, 0.5 * self.span, fling, "A dt^2 + (A dt)^2 / (2 a_b) <= span / 2 (rad): one "
+            conds["no_fling"] = (fling <= 0.5 * self.span, fling, 0.5 * self.span, "A dt^2 + (A dt)^2 / (2 a_b) <= span / 2 (rad): one "
                                  "braking tick cannot fling the pendulum past the opposite limit")
             conds["positive_a_b"] = (a_b > 0.0, a_b, 0.0, "a_b = kappa (U w_lo - g/L) > 0 (rad/s^2): the actuator "
                                      "out-brakes gravity for the heaviest mass")
@@ -156,7 +156,7 @@ class SampledPendulumFilter(SafetyFilter):
             holds = bool(holds)
             conditions[name] = {"holds": holds, "value": value, "bound": bound, "why": why}
             if not holds:
-                failing.append(f"{name} fails ({why}; got {value:.4g} against {bound:.4g})")
+                failing.append(f"{name} fails ({why}; got {value:.4g}, bound {bound:.4g})")
         ok = not failing
         reason = "; ".join(failing) if failing else "every condition holds"
         return {
