@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
+from plants import Plant
 
 import safe_energy_gym  # noqa: F401
 from safe_energy_gym import EnergyCBFSafetyWrapper, ModelBasedCBFSafetyWrapper
@@ -97,35 +98,9 @@ def test_model_based_wrapper_is_the_nominal_mass_baseline():
     assert info["safety"]["formulation"] == "model-based"
 
 
-class ForeignPendulum(gym.Env):
-    """A minimal env without the actuator hook: torque actions held for 1 ms, the pendulum (59)
-    integrated by RK4 with 10 substeps (a plant that follows the continuous dynamics; a semi-implicit
-    Euler step at the tick itself moves d by up to dt^2 |a| / 2 more than the plant, which the filter's
-    margins do not cover)."""
-
-    observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float64)
-    action_space = gym.spaces.Box(-200.0, 200.0, (1,), np.float64)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.th, self.om, self.m = 0.5, 0.0, 2.0
-        return np.array([self.th, self.om]), {}
-
-    def step(self, action):
-        T, h = float(action[0]), 1e-4
-
-        def f(th, om):
-            return om, T / self.m + 9.81 * np.sin(th)
-
-        for _ in range(10):
-            k1 = f(self.th, self.om)
-            k2 = f(self.th + h / 2 * k1[0], self.om + h / 2 * k1[1])
-            k3 = f(self.th + h / 2 * k2[0], self.om + h / 2 * k2[1])
-            k4 = f(self.th + h * k3[0], self.om + h * k3[1])
-            self.th += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            self.om += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        h = (np.pi / 2) ** 2 - self.th**2
-        return np.array([self.th, self.om]), 0.0, False, False, {"h": h}
+def ForeignPendulum():
+    """The shared hook-less pendulum plant (tests/plants.py), starting at theta = 0.5 rad."""
+    return Plant(theta0=0.5)
 
 
 def test_foreign_env_is_filtered_once_per_step_with_a_warning_and_stays_safe():

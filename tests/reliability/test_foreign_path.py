@@ -8,44 +8,12 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from plants import Plant
 
 from safe_energy_gym import EnergyCBFSafetyWrapper
 from safe_energy_gym.cbf import PositionLimits, SafetySpec
 from safe_energy_gym.errors import InvalidInputError, InvalidParameterError
 from safe_energy_gym.models import Pendulum
-
-
-class Plant(gym.Env):
-    """The pendulum (59) at 2 kg held for 1 ms per step (RK4, 10 substeps); action = torque / scale."""
-
-    observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float64)
-
-    def __init__(self, action_space=None, scale=1.0):
-        self.action_space = action_space or gym.spaces.Box(-200.0, 200.0, (1,), np.float64)
-        self.scale = scale
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.th, self.om, self.m = 1.2, 0.0, 2.0
-        return np.array([self.th, self.om]), {}
-
-    def step(self, action):
-        a = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
-        T, h = float(a.reshape(-1)[0]) * self.scale, 1e-4
-
-        def f(th, om):
-            return om, T / self.m + 9.81 * np.sin(th)
-
-        for _ in range(10):
-            k1 = f(self.th, self.om)
-            k2 = f(self.th + h / 2 * k1[0], self.om + h / 2 * k1[1])
-            k3 = f(self.th + h / 2 * k2[0], self.om + h / 2 * k2[1])
-            k4 = f(self.th + h * k3[0], self.om + h * k3[1])
-            self.th += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            self.om += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        cost = float(abs(self.th) >= np.pi / 2)
-        return np.array([self.th, self.om]), 0.0, False, False, {"cost": cost}
-
 
 SPEC = SafetySpec(Pendulum(), PositionLimits((-np.pi / 2,), (np.pi / 2,)), (0.1, 10.0), 1e-3, (200.0,), (1.0,))
 
