@@ -91,6 +91,21 @@ class SafetyFilter(ABC):
         self.total_uncertified = 0
         self.u_max = tuple(spec.u_max)
 
+    def __repr__(self) -> str:
+        """E.g. ``<SampledPendulumFilter formulation='sampled' backend='closed-form' robot=Pendulum
+        constraint=position mass_range=(0.1, 10.0) tick_dt=0.001s u_max=(200.0,) certified_config=True>``."""
+        spec = getattr(self, "spec", None)
+        parts = [f"formulation={self.formulation!r}", f"backend={getattr(self, 'backend', None)!r}"]
+        if spec is not None:
+            cons = spec.constraint
+            kinds = [getattr(c, "kind", type(c).__name__) for c in (cons if isinstance(cons, (list, tuple)) else [cons])]
+            parts += [f"robot={type(spec.model).__name__}", f"constraint={'+'.join(map(str, kinds))}",
+                      f"mass_range={spec.mass_range}", f"tick_dt={spec.tick_dt:g}s", f"u_max={tuple(spec.u_max)}"]
+        g = getattr(self, "guarantee", None)
+        if isinstance(g, dict) and "certified_config" in g:
+            parts.append(f"certified_config={g['certified_config']}")
+        return f"<{type(self).__name__} {' '.join(parts)}>"
+
     def reset(self) -> None:  # noqa: B027  (optional hook: a no-op by default)
         """Forget the episode's history (called by the env at every reset)."""
 
