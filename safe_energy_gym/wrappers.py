@@ -30,6 +30,15 @@ from ._validate import as_vector
 from .cbf.spec import SafetySpec
 from .errors import InvalidParameterError, SafeEnergyGymError, WrapperClosedError
 
+#: Old formulation names, accepted silently and mapped to the current one (``info["safety"]["formulation"]``
+#: and ``repr`` always show the current name): ``"energy"`` was the CLI's name of ``"sampled"``.
+FORMULATION_ALIASES: dict[str, str] = {"energy": "sampled"}
+
+
+def canonical_formulation(formulation: str) -> str:
+    """The current name of a formulation: ``"energy"`` -> ``"sampled"``; any other name unchanged."""
+    return FORMULATION_ALIASES.get(formulation, formulation) if isinstance(formulation, str) else formulation
+
 
 class FilteredOncePerStepWarning(UserWarning):
     """The wrapped env has no actuator hook: the filter acts once per agent step."""
@@ -57,7 +66,8 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     Args:
         env: a safe_energy_gym env (or any env, with ``spec`` and ``read_state``).
         backend: ``"closed-form"`` (default) or ``"osqp"``.
-        formulation: ``"sampled"`` (default), ``"paper"`` or ``"model-based"``.
+        formulation: ``"sampled"`` (default: the paper's energy barrier made safe at the env's fixed actuator
+            tick), ``"paper"`` or ``"model-based"``; ``"energy"`` is accepted as the old name of ``"sampled"``.
         spec: the robot as the filter may know it; default ``env.unwrapped.safety_spec``.
         read_state: for a foreign env, ``read_state(env) -> (q, dq)`` (rad, rad/s).
         torque_scale: for a foreign env, torque (N m) per action unit (scalar or per joint).
@@ -113,6 +123,7 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if not isinstance(spec, SafetySpec):
             raise InvalidParameterError(f"spec: got {type(spec).__name__}; expected a SafetySpec.")
         self.safety_spec = spec
+        formulation = canonical_formulation(formulation)
         self.formulation = formulation
         self.backend = backend
         self._hooked = hooked and read_state is None

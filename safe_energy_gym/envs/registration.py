@@ -29,3 +29,6 @@ def register_envs() -> None:
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS,
                          disable_env_checker=DISABLE_ENV_CHECKER)
+    from ..safe_envs import register_safe_envs
+
+    register_safe_envs()  # safe_energy_gym/Safe<Name>-v0: each env with the safety filter built in
