@@ -32,3 +32,6 @@ def register_envs() -> None:
     from ..safe_envs import register_safe_envs
 
     register_safe_envs()  # safe_energy_gym/Safe<Name>-v0: each env with the safety filter built in
+    from ..mujoco.registration import register_mujoco_envs
+
+    register_mujoco_envs()  # safe_energy_gym/MujocoArmReach-v0 and the protected Reacher-v5 ids (extra [mujoco])
