@@ -19,7 +19,7 @@ actuator-hook protocol the bundled envs use (:class:`~safe_energy_gym.envs.base.
   **uncertified** in the filter's statistics (so ``info["safety"]["certified"]`` is False and
   ``uncertified_ticks`` includes it), never trusted: the filter's certificate assumes the model;
 - ``reset`` (wrapped): a fresh scale per body group, log-uniform over ``scale_range``, every episode
-  (``randomize=True``), or ``reset(options={"scales": [...]})``; the bodies' masses and inertias are set
+  (``randomize=True``), or ``reset(options={"scales": [...]})`` (or ``{"mass": kg}``, per group); the bodies' masses and inertias are set
   from their nominal values and ``mj_setConst`` refreshes MuJoCo's derived constants (body_subtreemass,
   invweight, ...), so nothing is stale. ``info["scales"]`` reports them; the filter never sees them.
 
@@ -211,6 +211,7 @@ class MujocoHook:
         info["h_min"] = float(h_min)
         info["violation_ticks"] = int(self.step_violations)
         info["scales"] = self.scales.copy()
+        info["mass"] = self.scales * np.asarray(self.robot.nominal_mass)
         info["unmodelled_ticks"] = int(self.step_unmodelled_ticks)
         info["unmodelled"] = dict(self.step_unmodelled)
         return obs, reward, terminated, truncated, info
@@ -232,6 +233,16 @@ class MujocoHook:
     def reset(self, *, seed=None, options=None):
         options = {} if options is None else dict(options)
         forced = options.pop("scales", None)
+        mass = options.pop("mass", None)
+        if forced is not None and mass is not None:
+            raise InvalidParameterError("reset options: got both 'scales' and 'mass'; expected one of them.")
+        if mass is not None:  # kg per group: scale = mass / the group's nominal mass
+            p = len(self.groups)
+            try:
+                mv = np.broadcast_to(np.asarray(mass, dtype=np.float64), (p,))
+            except (TypeError, ValueError) as exc:
+                raise InvalidParameterError(f"options['mass']: got {mass!r}; expected a mass in kg or {p} of them.") from exc
+            forced = mv / np.asarray(self.robot.nominal_mass)
         forced = self.check_scales(forced) if forced is not None else None
         obs, info = self._orig_reset(seed=seed, options=options or None)
         if forced is not None:
@@ -252,6 +263,7 @@ class MujocoHook:
                 r()
         info = dict(info)
         info["scales"] = self.scales.copy()
+        info["mass"] = self.scales * np.asarray(self.robot.nominal_mass)
         info["h_min"] = float(self.h_last)
         return obs, info
 
