@@ -2,7 +2,7 @@
 
 Examples::
 
-    safe-energy-gym train --env pendulum --safety energy --out runs/pendulum
+    safe-energy-gym train --env pendulum --safety sampled --out runs/pendulum
     safe-energy-gym train --out runs/pendulum --resume --timesteps 50000
 
 The run folder is locked for the whole command (a second ``train`` of it exits with code 2).
@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .config import BACKENDS, CONSTRAINTS, DEVICES, ENV_ALIASES, SAFETY_CHOICES
+from .config import BACKENDS, CONSTRAINTS, DEVICES, ENV_ALIASES, SAFETY_NAMES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,9 +22,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"env id or short name: {', '.join(ENV_ALIASES)} (default: pendulum)")
     p.add_argument("--constraint", default=None, metavar="{" + ",".join(CONSTRAINTS) + "}",
                    help="which limit the env declares and the filter enforces (default: position)")
-    p.add_argument("--safety", default=None, metavar="{" + ",".join(SAFETY_CHOICES) + "}",
-                   help="energy: the model-free energy-CBF filter (sampled-data, the default); paper: the paper's "
-                        "continuous-time filter; model-based: nominal-mass CBF baseline; none: no filter")
+    p.add_argument("--safety", default=None, metavar="{" + ",".join(SAFETY_NAMES) + "}",
+                   help="sampled: the default filter, the paper's energy barrier made safe at the actuator's fixed "
+                        "tick (model-free: kinematics and a mass range); paper: the paper's continuous-time filter; "
+                        "model-based: nominal-mass CBF baseline; none: no filter (energy: old name of sampled)")
     p.add_argument("--backend", default=None, metavar="{" + ",".join(BACKENDS) + "}",
                    help="QP backend of the filter (default: closed-form)")
     p.add_argument("--timesteps", type=int, default=None,
@@ -54,12 +55,14 @@ _FIELDS = {"env": "env_id", "constraint": "constraint", "safety": "safety", "bac
 def resolve_config(args: argparse.Namespace):
     """The :class:`TrainConfig` of the command line (on ``--resume``: the saved one, with ``--timesteps``)."""
     from ..cli import CLIError
-    from .config import make_config, resolve_env_id
+    from .config import canonical_safety, make_config, resolve_env_id
     from .storage import check_out_dir_for_training, load_config
 
     given = {k: getattr(args, k) for k in _FIELDS if getattr(args, k) is not None}
     if "env" in given:
         given["env"] = resolve_env_id(given["env"])
+    if "safety" in given:
+        given["safety"] = canonical_safety(given["safety"])
     if "mass_range" in given:
         given["mass_range"] = tuple(given["mass_range"])
     if args.resume:

@@ -1,6 +1,6 @@
 """Evaluate a saved agent over a grid of fixed masses, with each safety filter: :func:`evaluate`.
 
-For every filter (``energy``, ``paper``, ``model-based``, ``none``), mass and episode the agent (its saved
+For every filter (``sampled``, ``paper``, ``model-based``, ``none``; ``energy``, the old name of ``sampled``, is accepted and keeps its label), mass and episode the agent (its saved
 model and observation normalization) runs one full episode from ``reset(seed=seed + episode,
 options={"mass": m})``, so every filter and mass sees the same targets and initial states. A row per
 (filter, mass): mean return, episodes with a violation, violating steps (cost > 0), intervention rate
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidParameterError
-from .config import SAFETY_CHOICES, TrainConfig
+from .config import SAFETY_CHOICES, SAFETY_NAMES, TrainConfig
 from .envs import make_env
 from .storage import (
     VECNORMALIZE,
@@ -36,7 +36,7 @@ from .storage import (
 )
 
 DEFAULT_MASSES = (0.1, 0.3, 1.0, 3.0, 10.0)
-DEFAULT_FILTERS = ("energy", "model-based", "none")
+DEFAULT_FILTERS = ("sampled", "model-based", "none")
 DEFAULT_EPISODES = 5
 DEFAULT_SEED = 10_000
 
@@ -148,7 +148,7 @@ def _check_grid(masses, episodes, filters) -> tuple[tuple[float, ...], int, tupl
     bad = [f for f in filters if f not in SAFETY_CHOICES]
     if not filters or bad:
         raise InvalidParameterError(
-            f"--filters: got {list(filters)}; expected one or more of {', '.join(SAFETY_CHOICES)}."
+            f"--filters: got {list(filters)}; expected one or more of {', '.join(SAFETY_NAMES)}."
         )
     return masses, episodes, filters
 

@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from .config import BACKENDS, SAFETY_CHOICES
+from .config import BACKENDS, SAFETY_NAMES
 from .evaluate import DEFAULT_EPISODES, DEFAULT_FILTERS, DEFAULT_MASSES, DEFAULT_SEED
 from .video import FORMATS
 
@@ -32,7 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"fixed masses to evaluate at (default: {' '.join(f'{m:g}' for m in DEFAULT_MASSES)})")
     p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help=f"episodes per mass (default: {DEFAULT_EPISODES})")
     p.add_argument("--filters", nargs="+", default=list(DEFAULT_FILTERS), metavar="FILTER",
-                   help=f"filters to compare, of {', '.join(SAFETY_CHOICES)} (default: {' '.join(DEFAULT_FILTERS)})")
+                   help=f"filters to compare, of {', '.join(SAFETY_NAMES)} (default: {' '.join(DEFAULT_FILTERS)})")
     p.add_argument("--backend", default=None, metavar="{" + ",".join(BACKENDS) + "}",
                    help="QP backend of the filters (default: the run's)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"seed of episode 0 (default: {DEFAULT_SEED})")

@@ -13,7 +13,7 @@ import numpy as np
 
 from .deps import import_pyplot
 
-COLORS = {"energy": "tab:green", "paper": "tab:olive", "model-based": "tab:orange", "none": "tab:red"}
+COLORS = {"sampled": "tab:green", "energy": "tab:green", "paper": "tab:olive", "model-based": "tab:orange", "none": "tab:red"}
 
 
 def _grid(plt, nrows: int, ncols: int, w: float = 3.0, h: float = 2.2):

@@ -1,7 +1,7 @@
 """Tuned per-env PPO recipes: hyperparameters, default training length and number of envs.
 
-The pendulum recipe gives a useful agent (it tracks targets for all masses in 0.1-10 kg while the energy
-filter keeps it inside |theta| <= pi/2) in a few minutes on 2 CPU cores with one torch thread.
+The pendulum recipe gives a useful agent (it tracks targets for all masses in 0.1-10 kg while the sampled
+(default) filter keeps it inside |theta| <= pi/2) in a few minutes on 2 CPU cores with one torch thread.
 ``RECIPES`` is keyed by env id; ``(env id, constraint)`` keys override it for one constraint.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..envs.registration import ARM_ID, PENDULUM_ID
-from .config import PPOParams
+from .params import PPOParams, resolve_env_id
 
 
 @dataclass(frozen=True)
@@ -23,7 +23,7 @@ class Recipe:
     note: str = ""
 
 
-RECIPES: dict = {
+RECIPES: dict[str | tuple[str, str], Recipe] = {
     PENDULUM_ID: Recipe(
         ppo=PPOParams(
             learning_rate=1e-3,
@@ -39,7 +39,7 @@ RECIPES: dict = {
         ),
         timesteps=100_000,
         n_envs=4,
-        note="tracks the target angle; ~2-3 min on 2 cores with the energy filter",
+        note="tracks the target angle; ~2-3 min on 2 cores with the sampled filter",
     ),
     ARM_ID: Recipe(
         ppo=PPOParams(
@@ -61,7 +61,5 @@ RECIPES: dict = {
 
 def get_recipe(env_id: str, constraint: str = "position") -> Recipe:
     """The recipe for ``(env_id, constraint)``, else for ``env_id`` (a full id or a short name)."""
-    from .config import resolve_env_id
-
     env_id = resolve_env_id(env_id)
     return RECIPES.get((env_id, constraint), RECIPES[env_id])

@@ -11,6 +11,6 @@ SAFETY_TAGS = ("safety/violations", "safety/cost_rate", "safety/intervention_rat
                "safety/fallbacks", "safety/uncertified")
 
 
-def train_argv(out, safety: str = "energy", steps: int = TRAIN_STEPS, *extra) -> list:
+def train_argv(out, safety: str = "sampled", steps: int = TRAIN_STEPS, *extra) -> list:
     return ["train", "--env", "pendulum", "--safety", safety, "--timesteps", steps, "--n-envs", N_ENVS,
             "--seed", 0, "--out", out, "--no-progress", *extra]

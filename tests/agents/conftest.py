@@ -38,9 +38,9 @@ def cli(capsys):
 
 
 @pytest.fixture(scope="module")
-def energy_run(tmp_path_factory):
-    """A pendulum run trained with the energy filter: (run dir, CLIResult of train)."""
-    out = tmp_path_factory.mktemp("energy") / "run"
+def sampled_run(tmp_path_factory):
+    """A pendulum run trained with the sampled (default) filter: (run dir, CLIResult of train)."""
+    out = tmp_path_factory.mktemp("sampled") / "run"
     import contextlib
     import io
 

@@ -11,7 +11,7 @@ import pytest
         ("--env", "CartPole-v1", ("safe_energy_gym/Pendulum-v0", "safe_energy_gym/ArmReach-v0", "pendulum", "arm")),
         ("--constraint", "torque", ("position", "velocity")),
         ("--backend", "cvxpy", ("closed-form", "osqp")),
-        ("--safety", "magic", ("energy", "model-based", "none")),
+        ("--safety", "magic", ("sampled", "model-based", "none")),
     ],
 )
 def test_unknown_choice_is_one_line_naming_the_valid_ones(cli, tmp_path, flag, value, names):

@@ -96,9 +96,9 @@ def _check_cases(cases, run_case) -> None:
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory) -> Path:
-    """One tiny pendulum run (energy filter) shared by the module; copy it before changing anything."""
+    """One tiny pendulum run (sampled filter) shared by the module; copy it before changing anything."""
     out = tmp_path_factory.mktemp("reliability") / "run"
-    rc, so, se = _run("train", "--env", "pendulum", "--safety", "energy", "--timesteps", FIXTURE_STEPS,
+    rc, so, se = _run("train", "--env", "pendulum", "--safety", "sampled", "--timesteps", FIXTURE_STEPS,
                       "--n-envs", N_ENVS, "--seed", 0, "--out", out, "--no-progress")
     assert rc == 0, (so, se)
     return out
@@ -157,7 +157,7 @@ _BAD_VALUES = {
 
 
 def _good_config() -> dict:
-    cfg = make_config("pendulum", safety="energy", timesteps=FIXTURE_STEPS, n_envs=N_ENVS, seed=0)
+    cfg = make_config("pendulum", safety="sampled", timesteps=FIXTURE_STEPS, n_envs=N_ENVS, seed=0)
     return config_to_json(cfg)
 
 
@@ -199,7 +199,7 @@ def _damaged_config_cases() -> list[tuple[str, bytes, str]]:
     cases.append(("ppo.unknown_key", json.dumps(_set(good, "ppo.learning_rat", 1e-3)).encode(), "learning_rat"))
     cases.append(("unknown_key", json.dumps(_set(good, "n_env", 2)).encode(), "n_env"))
     # a valid config of the other robot: the model and statistics in the folder do not fit it
-    arm = config_to_json(make_config("arm", safety="energy", timesteps=FIXTURE_STEPS, n_envs=N_ENVS, seed=0))
+    arm = config_to_json(make_config("arm", safety="sampled", timesteps=FIXTURE_STEPS, n_envs=N_ENVS, seed=0))
     cases.append(("config of another env", json.dumps(arm).encode(), "model.zip"))
     full = json.dumps(good, indent=2).encode()
     for n in (0, 1, 2, 10, len(full) // 3, len(full) // 2, len(full) - 2, len(full) - 1):
@@ -209,7 +209,7 @@ def _damaged_config_cases() -> list[tuple[str, bytes, str]]:
         cases.append((f"{n} random bytes", bytes(rng.randrange(256) for _ in range(n)), "config.json"))
     cases += [
         ("NUL bytes", b"\x00" * 64, "config.json"),
-        ("invalid UTF-8", full.replace(b'"energy"', b'"\xff\xfe"'), "config.json"),
+        ("invalid UTF-8", full.replace(b'"sampled"', b'"\xff\xfe"'), "config.json"),
         ("UTF-8 byte-order mark", b"\xef\xbb\xbf" + full, "config.json"),
         ("not JSON", b"env_id = pendulum\n", "config.json"),
         ("JSON null", b"null", "config.json"),

@@ -26,28 +26,28 @@ def _monitor_episode_costs(run_dir) -> list[float]:
     return costs
 
 
-def test_train_writes_model_config_stats_summary_and_tensorboard(energy_run):
-    run_dir, res = energy_run
+def test_train_writes_model_config_stats_summary_and_tensorboard(sampled_run):
+    run_dir, res = sampled_run
     assert res.rc == 0, res
     for name in ("model.zip", "config.json", "vecnormalize.pkl", "train_summary.json"):
         assert (run_dir / name).is_file(), name
     assert list((run_dir / "tb").glob("*/events.out.tfevents.*")), "no TensorBoard event file"
     config = json.loads((run_dir / "config.json").read_text())
     assert config["env_id"] == "safe_energy_gym/Pendulum-v0"
-    assert config["safety"] == "energy" and config["n_envs"] == N_ENVS
+    assert config["safety"] == "sampled" and config["n_envs"] == N_ENVS
     assert config["ppo"]["net_arch"] == [64, 64]
     assert not list(run_dir.glob(".*.tmp")), "a temporary file was left behind"
 
 
-def test_tensorboard_has_the_safety_tags_next_to_the_usual_ones(energy_run):
-    run_dir, _ = energy_run
+def test_tensorboard_has_the_safety_tags_next_to_the_usual_ones(sampled_run):
+    run_dir, _ = sampled_run
     tags = set(_scalars(run_dir).Tags()["scalars"])
     for tag in (*SAFETY_TAGS, "rollout/ep_rew_mean", "train/value_loss"):
         assert tag in tags, (tag, sorted(tags))
 
 
-def test_energy_filtered_training_has_no_violation(energy_run):
-    run_dir, res = energy_run
+def test_sampled_filtered_training_has_no_violation(sampled_run):
+    run_dir, res = sampled_run
     summary = json.loads((run_dir / "train_summary.json").read_text())
     assert summary["timesteps_total"] >= TRAIN_STEPS
     assert summary["safety"]["steps"] == summary["timesteps_total"]
@@ -76,11 +76,11 @@ def test_unfiltered_training_counts_every_violation(cli, tmp_path):
     assert max(e.value for e in acc.Scalars("safety/cost_rate")) > 0
 
 
-def test_resume_continues_step_count_and_appends(cli, energy_run, tmp_path):
+def test_resume_continues_step_count_and_appends(cli, sampled_run, tmp_path):
     import shutil
 
     run_dir = tmp_path / "resumed"
-    shutil.copytree(energy_run[0], run_dir)
+    shutil.copytree(sampled_run[0], run_dir)
     before = json.loads((run_dir / "train_summary.json").read_text())
     events_before = sorted((run_dir / "tb").glob("*/events.out.tfevents.*"))
     steps_before = max(e.step for e in _scalars(run_dir).Scalars("safety/violations"))
@@ -99,8 +99,8 @@ def test_resume_continues_step_count_and_appends(cli, energy_run, tmp_path):
     assert max(e.step for e in _scalars(run_dir).Scalars("safety/violations")) > steps_before
 
 
-def test_resume_with_another_filter_is_refused(cli, energy_run):
-    run_dir = energy_run[0]
+def test_resume_with_another_filter_is_refused(cli, sampled_run):
+    run_dir = sampled_run[0]
     mtimes = {p: p.stat().st_mtime_ns for p in run_dir.iterdir()}
     res = cli("train", "--out", run_dir, "--resume", "--safety", "none", "--timesteps", 512)
     assert res.rc == 2
