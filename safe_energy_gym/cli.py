@@ -1,7 +1,7 @@
-"""The ``safe-energy-gym`` console script: ``train | evaluate | reproduce | bench``.
+"""The ``safe-energy-gym`` console script: ``train | evaluate | demo | reproduce | bench | sweep``.
 
-Each sub-command's options live next to its code (``agents/cli.py``, ``paper.py``, ``bench``); this
-module only dispatches. Errors print one line naming the fix and exit with code 2.
+Each sub-command's options live next to its code (``agents/cli.py``, ``agents/evaluate_cli.py``,
+``agents/demo_cli.py``, ``reproduce/``, ``sweep/cli.py``; ``bench``'s are here); this module only dispatches. Errors print one line naming the fix and exit with code 2.
 """
 
 from __future__ import annotations
@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from collections.abc import Sequence
+from typing import Any
 
 from .errors import SafeEnergyGymError
 
@@ -16,7 +18,9 @@ from .errors import SafeEnergyGymError
 COMMANDS = {
     "train": ("safe_energy_gym.agents.cli", "train PPO (stable-baselines3) with the safety filter"),
     "evaluate": ("safe_energy_gym.agents.evaluate_cli", "evaluate a saved agent over a grid of masses"),
-    "reproduce": ("safe_energy_gym.paper", "regenerate the paper's Figs. 2-4 and their tables"),
+    "demo": ("safe_energy_gym.agents.demo_cli",
+             "the main job: train PPO with the filter, then evaluate it (filter, baseline, none) over the masses"),
+    "reproduce": ("safe_energy_gym.reproduce", "regenerate the paper's Figs. 2-4 and their tables"),
     "bench": ("safe_energy_gym.cli", "benchmarks: filter | env | train | safety | all"),
     "sweep": ("safe_energy_gym.sweep.cli", "a grid of train + evaluate runs on Ray Tune (local by default)"),
 }
@@ -42,7 +46,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="comma-separated subset of: " + ", ".join(_filter_labels()))
 
 
-def _filter_labels():
+def _filter_labels() -> list[str]:
     from .bench.episodes import FILTERS
 
     return list(FILTERS)
@@ -52,7 +56,7 @@ def run_cli(args: argparse.Namespace) -> int:
     from .bench import run_bench
     from .bench.safety import format_table
 
-    def progress(row):
+    def progress(row: dict[str, Any]) -> None:
         print(format_table([row]).splitlines()[-1], flush=True)
 
     filters = None
@@ -86,7 +90,7 @@ def run_cli(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser(argv=None) -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     """The parser; only the chosen sub-command's module is imported (fast ``--help``, lazy deps)."""
     parser = argparse.ArgumentParser(
         prog="safe-energy-gym",
@@ -95,7 +99,7 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"safe-energy-gym {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{train,evaluate,reproduce,bench}")
+    sub = parser.add_subparsers(dest="command", metavar="{" + ",".join(COMMANDS) + "}")
     argv = sys.argv[1:] if argv is None else list(argv)
     chosen = next((a for a in argv if not a.startswith("-")), None)
     for name, (module, help_text) in COMMANDS.items():
@@ -107,7 +111,8 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``safe-energy-gym ARGV``; return the exit code (2 on a usage or configuration error)."""
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     if getattr(args, "_run", None) is None:

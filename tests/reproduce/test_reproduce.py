@@ -1,4 +1,4 @@
-"""``safe-energy-gym reproduce`` (safe_energy_gym/paper.py): quick mode end to end, through the CLI."""
+"""``safe-energy-gym reproduce`` (safe_energy_gym/reproduce/): quick mode end to end, through the CLI."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ pytest.importorskip("matplotlib")
 pytest.importorskip("scipy")
 
 from safe_energy_gym import cli
-from safe_energy_gym.paper import TABLE_COLUMNS, TABLE_FILES
-from safe_energy_gym.paper_plots import DPI, figure_size
+from safe_energy_gym.reproduce.plots import DPI, figure_size
+from safe_energy_gym.reproduce.run import TABLE_COLUMNS, TABLE_FILES
 
 REQUIRED_COLUMNS = {"min_h", "peak_torque_Nm", "final_tracking_error_m", "violation"}
 #: (rows, columns) of each PNG's grid in quick mode (all three rates are kept)

@@ -37,7 +37,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .cbf import (
+from ..cbf import (
     PaperFilter,
     PositionLimits,
     SafetySpec,
@@ -52,9 +52,9 @@ from .cbf import (
     position_s_max,
     solve_mfqp,
 )
-from .envs.arm_reach import ArmReachEnv, ik
-from .envs.pendulum import PendulumEnv
-from .models import PAPER_ARM_POSITION, PAPER_ARM_VELOCITY, PAPER_PENDULUM, Pendulum, TwoLinkArm
+from ..envs.arm_reach import ArmReachEnv, ik
+from ..envs.pendulum import PendulumEnv
+from ..models import PAPER_ARM_POSITION, PAPER_ARM_VELOCITY, PAPER_PENDULUM, Pendulum, TwoLinkArm
 
 # ------------------------------------------------------------------------------------------------ setup
 

@@ -1,6 +1,6 @@
 """``safe-energy-gym reproduce --out DIR``: the paper's Figs. 2-4 and their tables, from this library's code.
 
-What it runs (see :mod:`safe_energy_gym.paper_sims` for the controllers and integrators):
+What it runs (see :mod:`safe_energy_gym.reproduce.sims` for the controllers and integrators):
 
 - Fig. 2, pendulum (59), Table II (c_l = 0.1, c_u = 90, c = 100, v_d = 0.65 rad/s), masses 0.1, 1, 10 kg:
   the laws printed after (63) and (65); :class:`~safe_energy_gym.cbf.PaperFilter` (rows (22)-(24), (65)) and
@@ -27,8 +27,8 @@ import os
 import sys
 import time
 
-from .cli import CLIError
-from .paper_sims import RunSpec, Setup, build_runs, execute, quick_setup
+from ..cli import CLIError
+from .sims import RunSpec, Setup, build_runs, execute, quick_setup
 
 FIGURES = ("fig2", "fig3", "fig4")
 TABLE_COLUMNS = [
@@ -209,7 +209,7 @@ def _plot_tasks(results, setup: Setup, figures, out: str) -> list[tuple]:
 
 
 def _plot(func: str, args) -> tuple[int, int]:
-    from . import paper_plots
+    from . import plots as paper_plots
 
     return getattr(paper_plots, func)(*args)
 
@@ -372,8 +372,8 @@ def constants_check(setup: Setup) -> list[dict]:
     """
     import numpy as np
 
-    from .envs.arm_reach import ik
-    from .models import PAPER_ARM_POSITION, PAPER_ARM_VELOCITY, PAPER_PENDULUM, TwoLinkArm
+    from ..envs.arm_reach import ik
+    from ..models import PAPER_ARM_POSITION, PAPER_ARM_VELOCITY, PAPER_PENDULUM, TwoLinkArm
 
     out = []
     g = 9.81
