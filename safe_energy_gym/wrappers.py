@@ -22,13 +22,19 @@ is not this wrapper's raises instead of reporting an unfiltered step as certifie
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validate import as_vector
 from .cbf.spec import SafetySpec
 from .errors import InvalidParameterError, SafeEnergyGymError, WrapperClosedError
+
+#: ``read_state(env) -> (q, dq)``: the joint state of a foreign env (rad, rad/s; n numbers each).
+ReadState = Callable[[gym.Env], tuple[Any, Any]]
 
 #: Old formulation names, accepted silently and mapped to the current one (``info["safety"]["formulation"]``
 #: and ``repr`` always show the current name): ``"energy"`` was the CLI's name of ``"sampled"``.
@@ -44,7 +50,7 @@ class FilteredOncePerStepWarning(UserWarning):
     """The wrapped env has no actuator hook: the filter acts once per agent step."""
 
 
-def _make_filter(formulation: str, spec: SafetySpec, backend: str, **kwargs):
+def _make_filter(formulation: str, spec: SafetySpec, backend: str, **kwargs: Any) -> Any:
     from .cbf import make_filter
 
     return make_filter(formulation, spec, backend=backend, **kwargs)
@@ -88,9 +94,9 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         backend: str = "closed-form",
         formulation: str = "sampled",
         spec: SafetySpec | None = None,
-        read_state=None,
-        torque_scale=1.0,
-        **filter_kwargs,
+        read_state: ReadState | None = None,
+        torque_scale: ArrayLike = 1.0,
+        **filter_kwargs: Any,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self, backend=backend, formulation=formulation, spec=spec, read_state=read_state,
@@ -105,7 +111,7 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 f"{inner[0].backend!r}); expected an env without one: two wrappers would fight over the one "
                 "actuator hook. Wrap the unwrapped env once, with the formulation you want."
             )
-        base = env.unwrapped
+        base: Any = env.unwrapped
         hooked = callable(getattr(base, "set_torque_filter", None))
         if hooked and read_state is None and getattr(base, "torque_filter", None) is not None:
             raise InvalidParameterError(
@@ -186,7 +192,8 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 "removed the safety filter from the env. Create a new wrapper (or gym.make the env again)."
             )
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Reset the env (the filter is reset by the env's hook, or here for a foreign env)."""
         self._check_open()
         obs, info = self.env.reset(seed=seed, options=options)
         if not self._hooked:
@@ -194,10 +201,11 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.filter.pop_stats()
         return obs, info
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the env with every tick's torque filtered; ``info["safety"]`` says what the filter did."""
         self._check_open()
         if self._hooked:
-            base = self.env.unwrapped
+            base: Any = self.env.unwrapped
             if base.torque_filter is not self.filter:
                 raise SafeEnergyGymError(
                     f"EnergyCBFSafetyWrapper: the env's installed torque filter is "
@@ -235,9 +243,10 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         }
         return obs, reward, terminated, truncated, info
 
-    def close(self):
+    def close(self) -> None:
+        """Remove the filter from the env's hook and close the env; the wrapper refuses reset/step afterwards."""
         if self._hooked and not self._closed:
-            base = self.env.unwrapped
+            base: Any = self.env.unwrapped
             if base.torque_filter is self.filter:
                 base.set_torque_filter(None)
         self._closed = True
@@ -257,6 +266,6 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 class ModelBasedCBFSafetyWrapper(EnergyCBFSafetyWrapper):
     """The comparison baseline: a conventional high-order CBF with a nominal mass (default 1 kg)."""
 
-    def __init__(self, env: gym.Env, backend: str = "closed-form", **kwargs) -> None:
+    def __init__(self, env: gym.Env, backend: str = "closed-form", **kwargs: Any) -> None:
         kwargs.pop("formulation", None)
         super().__init__(env, backend=backend, formulation="model-based", **kwargs)
