@@ -31,7 +31,8 @@ as assumed), and chosen joints whose bodies depend on joints that are not chosen
 The robot holds its own copy of the model at nominal inertia: scaling the simulator's model later (mass
 randomisation) never reaches the filter. Shapes: q, dq (n,); D (n, n); b (n,); task point (k,), J (k, n).
 Every call reuses preallocated MjData buffers; results are cached for the last state (the filter asks for
-the basis, the bias and the task terms of one state in a row).
+the basis, the bias and the task terms of one state in a row) and returned **read-only** (the arrays are
+shared with the cache: copy one before changing it).
 """
 
 from __future__ import annotations
@@ -223,6 +224,8 @@ class MujocoRobot:
         self._jacp = np.zeros((3, nv))
         self._jacd = np.zeros((3, nv))
         self._ix = np.ix_(self.dof_adr, self.dof_adr)
+        self._jix = np.ix_(self._ax, self.dof_adr)
+        self._armature.setflags(write=False)
         # cinert masks: one row of body weights per "slot" (slot 0: the known bodies, then the groups)
         slots = [list(known)] + [list(g) for g in groups]
         self._has_known = bool(known)
@@ -312,9 +315,8 @@ class MujocoRobot:
                 np.multiply(self._cinert, self._masks[i], out=d.cinert)
                 mujoco.mj_crb(m, d)
                 _full_m(m, d, M)
-                out.append(M[self._ix])
-            d.cinert[:] = self._cinert
-            D0 = self._armature + out[0] if out[0] is not None else self._armature.copy()
+                out.append(_frozen(M[self._ix]))
+            D0 = _frozen(self._armature + out[0]) if out[0] is not None else self._armature
             self._basis = (D0, out[1:])
         return self._basis
 
@@ -332,12 +334,11 @@ class MujocoRobot:
                     continue
                 np.multiply(self._cinert, self._masks[i], out=d.cinert)
                 mujoco.mj_rne(m, d, 0, r)
-                out.append(r[self.dof_adr])
-            d.cinert[:] = self._cinert
+                out.append(_frozen(r[self.dof_adr]))
             b0 = self._damping * dq
             if out[0] is not None:
                 b0 = b0 + out[0]
-            self._b = (b0, out[1:])
+            self._b = (_frozen(b0), out[1:])
             self._jd = None
             self._key_vel = key
         return self._b
@@ -350,38 +351,39 @@ class MujocoRobot:
         """(D0, [D_1, ..., D_p]), each (n, n), kg m^2 (or kg for slides) per unit scale."""
         self._set_pos(q)
         D0, Ds = self._inertia()
-        return D0.copy(), [D.copy() for D in Ds]
+        return D0, list(Ds)
 
     def bias_basis(self, q, dq) -> tuple[np.ndarray, list[np.ndarray]]:
         """(b0, [b_1, ..., b_p]), each (n,), N m per unit scale: Coriolis, centrifugal, gyroscopic and gravity
         of each group; b0 = the known bodies' + damping qd + stiffness (q - qpos_spring)."""
         self._set_pos(q)
         b0, bs = self._bias(dq)
-        b0 = b0 + self._passive_spring(q) if self._has_spring else b0.copy()
-        return b0, [b.copy() for b in bs]
+        if self._has_spring:
+            b0 = _frozen(b0 + self._passive_spring(q))
+        return b0, list(bs)
 
     def _jac(self):
         if self._J is None:
             m, d = self.mjmodel, self._d
             if self.site_id is not None:
                 mujoco.mj_jacSite(m, d, self._jacp, None, self.site_id)
-                self._pt = d.site_xpos[self.site_id][self._ax].copy()
+                self._pt = _frozen(d.site_xpos[self.site_id][self._ax])
             else:
                 mujoco.mj_jacBody(m, d, self._jacp, None, self.point_body)
-                self._pt = d.xpos[self.point_body][self._ax].copy()
-            self._J = self._jacp[self._ax][:, self.dof_adr]
+                self._pt = _frozen(d.xpos[self.point_body][self._ax])
+            self._J = _frozen(self._jacp[self._jix])
         return self._J
 
     def task_point(self, q) -> np.ndarray:
         """The site's (or body origin's) world coordinates ``axes``, m, shape (k,)."""
         self._set_pos(q)
         self._jac()
-        return self._pt.copy()
+        return self._pt
 
     def task_jacobian(self, q) -> np.ndarray:
         """d(task point)/dq, shape (k, n), m/rad (m/m for slides)."""
         self._set_pos(q)
-        return self._jac().copy()
+        return self._jac()
 
     def task_jdot_qdot(self, q, dq) -> np.ndarray:
         """J_dot qd from ``mj_jacDot``, m/s^2, shape (k,)."""
@@ -392,8 +394,8 @@ class MujocoRobot:
             self._jac()
             point = d.site_xpos[self.site_id] if self.site_id is not None else d.xpos[self.point_body]
             mujoco.mj_jacDot(m, d, self._jacd, None, point, self.point_body)
-            self._jd = self._jacd[self._ax][:, self.dof_adr] @ np.asarray(dq, dtype=float)
-        return self._jd.copy()
+            self._jd = _frozen(self._jacd[self._jix] @ np.asarray(dq, dtype=float))
+        return self._jd
 
     def potential_basis(self, q) -> tuple[float, list[float]]:
         """(V0, [V_1, ..., V_p]): gravitational energy of the known bodies and of each group at unit scale
@@ -421,6 +423,11 @@ class MujocoRobot:
     def __repr__(self) -> str:
         return (f"MujocoRobot(joints={list(self.joint_names)}, groups={[list(g) for g in self.group_names]}, "
                 f"nominal_mass={self.nominal_mass}, u_max={self.u_max.tolist()}, axes={self.axes})")
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 def _full_m(m, d, dst) -> None:
