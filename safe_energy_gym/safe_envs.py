@@ -44,7 +44,7 @@ def make_safe_env(
     from .wrappers import EnergyCBFSafetyWrapper, ModelBasedCBFSafetyWrapper, canonical_formulation
 
     creator = load_env_creator(gym.spec(base_id).entry_point)  # type: ignore[arg-type]
-    env: gym.Env = creator(**env_kwargs)  # type: ignore[assignment]  (a registered env id: a gym.Env)
+    env: gym.Env = creator(**env_kwargs)  # type: ignore[assignment]
     try:
         kw = dict(filter_kwargs or {})
         if canonical_formulation(formulation) == "model-based":
