@@ -15,7 +15,8 @@ actuator-hook protocol the bundled envs use (:class:`~safe_energy_gym.envs.base.
   ``"h_min"`` (the smallest h: signed distance to the nearest limit face, m or rad, or v_max - v),
   ``"violation_ticks"``, ``"scales"``, ``"unmodelled_ticks"`` and ``"unmodelled"`` (per kind: physics steps on
   which a force the filter's model does not contain acted on the robot's joints: ``contact``, ``limit``
-  (MuJoCo joint-limit constraint), ``equality``, ``friction`` (dof friction loss)). Such a step is counted
+  (MuJoCo joint-limit constraint), ``equality``, ``friction`` (dof friction loss), and ``unstable``: MuJoCo
+  found a non-finite or huge acceleration and reset the state (its "simulation is unstable" warning)). Such a step is counted
   **uncertified** in the filter's statistics (so ``info["safety"]["certified"]`` is False and
   ``uncertified_ticks`` includes it), never trusted: the filter's certificate assumes the model;
 - ``reset`` (wrapped): a fresh scale per body group, log-uniform over ``scale_range``, every episode
@@ -47,7 +48,7 @@ for _name, _kind in (("mjCNSTR_EQUALITY", "equality"), ("mjCNSTR_FRICTION_DOF", 
                      ("mjCNSTR_CONTACT_PYRAMIDAL", "contact"), ("mjCNSTR_CONTACT_ELLIPTIC", "contact")):
     if hasattr(mujoco.mjtConstraint, _name):
         _EFC_KIND[int(getattr(mujoco.mjtConstraint, _name))] = _kind
-KINDS = ("contact", "limit", "equality", "friction")
+KINDS = ("contact", "limit", "equality", "friction", "unstable")
 
 
 def _constraint_h(robot, constraints):
@@ -123,6 +124,7 @@ class MujocoHook:
         self._new_step_counters()
         self.h_last = math.inf
         self._pending = False  # a robot joint ended the last step on its MuJoCo limit
+        self._t_next = -math.inf
 
     # ------------------------------------------------------------------ the actuator hook
     def set_torque_filter(self, torque_filter) -> None:
@@ -152,6 +154,8 @@ class MujocoHook:
             force = np.asarray(d.efc_force)
             types = np.asarray(d.efc_type)[force != 0.0]
             kinds = tuple(sorted({_EFC_KIND.get(int(t), "contact") for t in types})) or ("contact",)
+        if d.time < self._t_next:  # MuJoCo found a bad acceleration and reset the data (time back to 0)
+            kinds = (*kinds, "unstable")
         if self._pending and "limit" not in kinds:
             kinds = (*kinds, "limit")
         self._pending = False
@@ -181,6 +185,7 @@ class MujocoHook:
                     raise InvalidInputError(
                         f"torque filter: filter_tick returned {out!r}; expected {self.robot.n} finite torques (N m).")
                 d.ctrl[self.act] = u / self.k
+            self._t_next = d.time + 0.5 * m.opt.timestep
             mujoco.mj_step(m, d)
             kinds = self._unmodelled(d)
             if kinds:

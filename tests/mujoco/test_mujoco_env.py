@@ -221,3 +221,19 @@ def test_mujoco_ids_pass_gymnasium_check_env(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         check_env(gym.make(env_id).unwrapped, skip_render_check=True)
+
+
+def test_a_diverging_simulation_that_mujoco_resets_is_reported_not_hidden():
+    from safe_energy_gym.mujoco.reacher import make_reacher
+
+    # 200 N m on 0.002 kg m^2 at 10 ms steps: MuJoCo's accelerations blow up and it resets the state
+    env = make_reacher(variant="low-armature", gear=200.0, timestep=0.01, frame_skip=2)
+    f = PassThrough(env.safety_spec)
+    env.set_torque_filter(f)
+    env.reset(seed=0, options={"scales": 0.1})
+    unstable = 0
+    for _ in range(20):
+        _, _, _, _, info = env.step(np.array([1.0, -1.0]))
+        unstable += info["unmodelled"]["unstable"]
+    assert unstable >= 1
+    assert f.total_uncertified >= unstable
