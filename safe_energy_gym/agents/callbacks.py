@@ -15,6 +15,8 @@ steps per episode over the last 100 episodes).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import Any
 
 
 class SafetyTally:
@@ -39,7 +41,7 @@ class SafetyTally:
         self.roll = dict.fromkeys(self.TOTAL_KEYS, 0)
         self.h_min_roll = math.inf
 
-    def update(self, infos, dones=None) -> None:
+    def update(self, infos: Sequence[dict[str, Any]], dones: Sequence[bool] | None = None) -> None:
         """Add one vectorized step: ``infos`` is the list of per-env info dicts, ``dones`` their done flags."""
         d = dict.fromkeys(self.TOTAL_KEYS, 0)
         h_min = math.inf
@@ -102,7 +104,8 @@ class SafetyTally:
         }
 
 
-def make_callbacks(tally: SafetyTally, checkpoint=None, checkpoint_every: int = 0):
+def make_callbacks(tally: SafetyTally, checkpoint: Callable[[], object] | None = None,
+                   checkpoint_every: int = 0) -> list[Any]:
     """SB3 callbacks: the safety metrics, and (if ``checkpoint``) ``checkpoint()`` every ``checkpoint_every`` steps."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -116,7 +119,7 @@ def make_callbacks(tally: SafetyTally, checkpoint=None, checkpoint_every: int = 
         def _on_rollout_end(self) -> None:
             for key, value in tally.end_rollout().items():
                 self.logger.record(key, value)
-            costs = [ep["episode_cost"] for ep in self.model.ep_info_buffer if "episode_cost" in ep]
+            costs = [ep["episode_cost"] for ep in (self.model.ep_info_buffer or ()) if "episode_cost" in ep]
             if costs:
                 self.logger.record("safety/ep_cost_mean", sum(costs) / len(costs))
 
@@ -129,10 +132,10 @@ def make_callbacks(tally: SafetyTally, checkpoint=None, checkpoint_every: int = 
         def _on_step(self) -> bool:
             if self.model.num_timesteps - self._last >= checkpoint_every:
                 self._last = self.model.num_timesteps
-                checkpoint()
+                checkpoint()  # type: ignore[misc]  # not None: only added with a checkpoint
             return True
 
-    out = [SafetyMetricsCallback()]
+    out: list[BaseCallback] = [SafetyMetricsCallback()]
     if checkpoint is not None and checkpoint_every > 0:
         out.append(AtomicCheckpointCallback())
     return out

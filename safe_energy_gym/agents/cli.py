@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .config import BACKENDS, CONSTRAINTS, DEVICES, ENV_ALIASES, SAFETY_NAMES
+from .config import BACKENDS, CONSTRAINTS, DEVICES, ENV_ALIASES, SAFETY_NAMES, TrainConfig
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -52,7 +52,7 @@ _FIELDS = {"env": "env_id", "constraint": "constraint", "safety": "safety", "bac
            "checkpoint_every": "checkpoint_every"}
 
 
-def resolve_config(args: argparse.Namespace):
+def resolve_config(args: argparse.Namespace) -> TrainConfig:
     """The :class:`TrainConfig` of the command line (on ``--resume``: the saved one, with ``--timesteps``)."""
     from ..cli import CLIError
     from .config import canonical_safety, make_config, resolve_env_id

@@ -188,7 +188,7 @@ def make_config(
         constraint=constraint,
         safety=safety,
         backend=backend,
-        mass_range=tuple(mass_range),
+        mass_range=tuple(mass_range),  # type: ignore[arg-type]  # checked in __post_init__
         timesteps=recipe.timesteps if timesteps is None else timesteps,
         n_envs=recipe.n_envs if n_envs is None else n_envs,
         seed=seed,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+from types import ModuleType
 
 from ..errors import SafeEnergyGymError
 
@@ -19,7 +20,7 @@ class MissingDependencyError(SafeEnergyGymError, ImportError):
     """An optional dependency is not installed; the message names the ``pip install`` that fixes it."""
 
 
-def import_sb3(threads: int = 1):
+def import_sb3(threads: int = 1) -> ModuleType:
     """Import stable-baselines3 and torch, limit torch to ``threads`` CPU threads; return the sb3 module.
 
     Raises :class:`MissingDependencyError` naming ``pip install "safe-energy-gym[train]"`` when missing.
@@ -36,7 +37,7 @@ def import_sb3(threads: int = 1):
     return stable_baselines3
 
 
-def import_pyplot():
+def import_pyplot() -> ModuleType:
     """matplotlib.pyplot on the non-interactive Agg backend, or :class:`MissingDependencyError`."""
     try:
         import matplotlib

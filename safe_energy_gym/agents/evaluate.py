@@ -12,10 +12,14 @@ traces.
 from __future__ import annotations
 
 import math
+import os
 import warnings
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from ..errors import InvalidParameterError
@@ -61,8 +65,8 @@ class Agent:
     """A loaded run: its config, the SB3 model and the observation normalizer (or None)."""
 
     config: TrainConfig
-    model: object
-    obs_norm: object = None
+    model: Any
+    obs_norm: Any = None
     run_dir: Path = field(default_factory=Path)
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
@@ -72,7 +76,7 @@ class Agent:
         return np.asarray(action, dtype=np.float32)
 
 
-def load_agent(run_dir, device: str = "cpu") -> Agent:
+def load_agent(run_dir: str | os.PathLike[str], device: str = "cpu") -> Agent:
     """Load ``model.zip``, ``config.json`` and ``vecnormalize.pkl`` from a ``train`` run folder.
 
     Each file is checked (:class:`~safe_energy_gym.agents.storage.RunDirError` naming the damaged one);
@@ -104,10 +108,11 @@ def _check_device(device) -> None:
         raise InvalidParameterError(f"--device: got {device!r}; expected cpu, cuda, cuda:N or auto.") from exc
 
 
-def run_episode(agent: Agent, env, mass: float, seed: int, deterministic: bool = True, frames: list | None = None):
+def run_episode(agent: Agent, env: gym.Env, mass: float, seed: int, deterministic: bool = True,
+                frames: list[Any] | None = None) -> tuple[dict[str, Any], tuple[np.ndarray, ...]]:
     """One episode at ``mass`` (kg); returns (stats dict, per-step arrays). ``frames``: append rgb frames."""
     obs, info = env.reset(seed=seed, options={"mass": mass})
-    u_scale = np.asarray(env.unwrapped.u_agent, dtype=np.float64)
+    u_scale = np.asarray(env.unwrapped.u_agent, dtype=np.float64)  # type: ignore[attr-defined]
     if frames is not None:
         frames.append(env.render())
     hs, ua, uap, rs = [], [], [], []
@@ -133,7 +138,7 @@ def run_episode(agent: Agent, env, mass: float, seed: int, deterministic: bool =
         if frames is not None:
             frames.append(env.render())
     steps = len(rs)
-    stats = {"return": float(np.sum(rs)), "steps": steps, "violation_steps": int(viol),
+    stats = {"return": float(np.sum(np.asarray(rs, dtype=np.float64))), "steps": steps, "violation_steps": int(viol),
              "interventions": int(interventions), "h_min": float(np.min(hs)), "success": success}
     return stats, (np.asarray(hs), np.asarray(ua), np.asarray(uap), np.asarray(rs))
 
@@ -153,9 +158,11 @@ def _check_grid(masses, episodes, filters) -> tuple[tuple[float, ...], int, tupl
     return masses, episodes, filters
 
 
-def evaluate(run_dir, masses=DEFAULT_MASSES, episodes: int = DEFAULT_EPISODES, filters=DEFAULT_FILTERS,
+def evaluate(run_dir: str | os.PathLike[str], masses: Iterable[float] = DEFAULT_MASSES,
+             episodes: int = DEFAULT_EPISODES, filters: Iterable[str] = DEFAULT_FILTERS,
              seed: int = DEFAULT_SEED, backend: str | None = None, deterministic: bool = True,
-             trace_episodes: int = 3, device: str = "cpu", progress=None, agent: Agent | None = None) -> dict:
+             trace_episodes: int = 3, device: str = "cpu", progress: Callable[[dict[str, Any]], object] | None = None,
+             agent: Agent | None = None) -> dict[str, Any]:
     """Run the agent in ``run_dir`` over ``masses`` x ``episodes`` with each of ``filters``.
 
     Returns ``{"run_dir", "config", "masses", "episodes", "filters", "seed", "rows", "totals", "traces"}``:
@@ -170,7 +177,7 @@ def evaluate(run_dir, masses=DEFAULT_MASSES, episodes: int = DEFAULT_EPISODES, f
     rows, traces = [], []
     for flt in filters:
         env = make_env(cfg.env_id, cfg.constraint, flt, backend, cfg.mass_range, tally=False)
-        dt = env.unwrapped.agent_dt
+        dt = env.unwrapped.agent_dt  # type: ignore[attr-defined]
         try:
             for m in masses:
                 eps = []
@@ -226,7 +233,7 @@ def format_row(r: dict) -> list[str]:
             f"{r['intervention_rate']:.3f}", f"{r['h_min']:.3g}"]
 
 
-def format_table(rows) -> str:
+def format_table(rows: Iterable[dict[str, Any]]) -> str:
     """A Markdown table of the rows (what ``evaluate`` prints and writes as ``eval.md``)."""
     cells = [list(HEADER)] + [format_row(r) for r in rows]
     widths = [max(len(c[i]) for c in cells) for i in range(len(HEADER))]
@@ -236,7 +243,7 @@ def format_table(rows) -> str:
     return "\n".join(lines)
 
 
-def write_results(result: dict, out) -> list[Path]:
+def write_results(result: dict[str, Any], out: str | os.PathLike[str]) -> list[Path]:
     """Write ``eval.json`` and ``eval.md`` into ``out``; return their paths."""
     out = Path(out)
     make_dirs(out)

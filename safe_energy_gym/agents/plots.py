@@ -7,7 +7,9 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -116,7 +118,7 @@ def plot_per_mass(result: dict, path: Path) -> Path:
     return out
 
 
-def plot_all(result: dict, out) -> list[Path]:
+def plot_all(result: dict[str, Any], out: str | os.PathLike[str]) -> list[Path]:
     """All three plots into ``out``; returns the paths."""
     out = Path(out)
     return [plot_h(result, out / "eval_h.png"), plot_torque(result, out / "eval_torque.png"),

@@ -24,17 +24,22 @@ import math
 import os
 import tempfile
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Union
 
 from .. import __version__
 from ..errors import SafeEnergyGymError
 from .config import TrainConfig
 
+#: a folder or file name: ``str`` or ``pathlib.Path``.
+PathLike = Union[str, "os.PathLike[str]"]
+
 try:
     import fcntl
 except ImportError:  # pragma: no cover - Windows: no flock; folders are not locked there
-    fcntl = None
+    fcntl = None  # type: ignore[assignment]
 
 MODEL = "model.zip"
 CONFIG = "config.json"
@@ -75,7 +80,7 @@ _HELD: dict[tuple[int, int], list] = {}
 
 
 @contextlib.contextmanager
-def lock_run_dir(path, exclusive: bool = True, what: str = "train"):
+def lock_run_dir(path: PathLike, exclusive: bool = True, what: str = "train") -> Iterator[Path]:
     """Hold a lock on the existing folder ``path`` for the ``with`` block, else :class:`RunDirBusyError`.
 
     The lock is ``flock`` on the folder itself (no lock file): exclusive for a writer, shared for a
@@ -146,7 +151,7 @@ def _flock(fd: int, exclusive: bool, path: Path, what: str) -> None:
 
 # --- creating and writing into folders ---------------------------------------------------------------
 
-def check_can_create(path, flag: str = "--out") -> None:
+def check_can_create(path: PathLike, flag: str = "--out") -> None:
     """Fail if ``path`` is a file, or lies under a file (so it can never be created); writes nothing."""
     path = Path(path)
     if path.exists() and not path.is_dir():
@@ -159,7 +164,7 @@ def check_can_create(path, flag: str = "--out") -> None:
             return
 
 
-def make_dirs(path, flag: str = "--out") -> Path | None:
+def make_dirs(path: PathLike, flag: str = "--out") -> Path | None:
     """Create the folder ``path`` (and its parents); return the topmost folder this call created (None: it
     existed, or another process created it first)."""
     path = Path(path)
@@ -182,7 +187,7 @@ def make_dirs(path, flag: str = "--out") -> Path | None:
     return top
 
 
-def remove_created_dirs(path, top) -> None:
+def remove_created_dirs(path: PathLike, top: PathLike | None) -> None:
     """Remove the empty folders from ``path`` up to ``top`` (what :func:`make_dirs` created); never a file.
 
     Call it while holding ``path``'s exclusive lock, so no other process is using the folder.
@@ -199,7 +204,7 @@ def remove_created_dirs(path, top) -> None:
             return
 
 
-def check_writable(folder, flag: str = "--out") -> None:
+def check_writable(folder: PathLike, flag: str = "--out") -> None:
     """Fail with :class:`RunDirError` unless new files can be created in ``folder`` (and its existing run
     sub-folders and Monitor CSVs appended to); leaves nothing behind."""
     folder = Path(folder)
@@ -222,7 +227,7 @@ def check_writable(folder, flag: str = "--out") -> None:
                 raise RunDirError(f"{flag}: cannot append to {csv} (read-only); fix its permissions.")
 
 
-def remove_stale_temporaries(folder) -> None:
+def remove_stale_temporaries(folder: PathLike) -> None:
     """Delete the ``.NAME.*.tmp`` files a killed writer left in ``folder`` (call under the exclusive lock)."""
     folder = Path(folder)
     for name in (*RUN_FILES, "eval.json", "eval.md", _WRITE_PROBE.strip(".")):
@@ -256,7 +261,7 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-def write_json_atomic(path: Path, obj) -> None:
+def write_json_atomic(path: Path, obj: Any) -> None:
     write_bytes_atomic(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
 
 
@@ -292,7 +297,7 @@ def check_out_dir_for_training(out: Path, resume: bool) -> Path:
     return out
 
 
-def check_run_dir(run_dir: Path, what: str = "evaluate") -> Path:
+def check_run_dir(run_dir: PathLike, what: str = "evaluate") -> Path:
     """A folder written by ``train`` (with ``model.zip`` and ``config.json``), else :class:`RunDirError`."""
     run_dir = Path(run_dir)
     fix = "pass the --out folder of a `safe-energy-gym train` run (e.g. safe-energy-gym train --out runs/pendulum)"
@@ -387,14 +392,14 @@ def load_summary(run_dir: Path, what: str | None = None) -> dict:
     return data
 
 
-def save_vecnormalize(run_dir: Path, vec_normalize) -> None:
+def save_vecnormalize(run_dir: Path, vec_normalize: Any) -> None:
     """Pickle the VecNormalize statistics (SB3 drops the wrapped envs from the pickle)."""
     import pickle
 
     write_bytes_atomic(Path(run_dir) / VECNORMALIZE, pickle.dumps(vec_normalize))
 
 
-def load_vecnormalize(run_dir: Path, what: str = "evaluate", observation_space=None):
+def load_vecnormalize(run_dir: Path, what: str = "evaluate", observation_space: Any = None) -> Any:
     """The saved VecNormalize (without envs) or None if there is no ``vecnormalize.pkl``.
 
     The file is a pickle: it runs code when loaded (a run folder is trusted code). A file that does not
@@ -429,13 +434,15 @@ def load_vecnormalize(run_dir: Path, what: str = "evaluate", observation_space=N
                 or not np.all(np.isfinite(mean)) or not np.all(np.isfinite(var)) or np.any(var < 0)):
             raise _damaged(what, path, f"{name}: non-finite or mismatched statistics")
     shape = getattr(observation_space, "shape", None)
-    if shape is not None and np.asarray(stats.obs_rms.mean).shape != tuple(shape):
-        raise _damaged(what, path, f"observation statistics of shape {np.asarray(stats.obs_rms.mean).shape}, "
+    obs_mean = np.asarray(getattr(stats.obs_rms, "mean", None))
+    if shape is not None and obs_mean.shape != tuple(shape):
+        raise _damaged(what, path, f"observation statistics of shape {obs_mean.shape}, "
                                    f"but the config's env observes shape {tuple(shape)}: files of different runs?")
     return stats
 
 
-def load_model(run_dir: Path, what: str = "evaluate", device: str = "cpu", spaces=None, **kwargs):
+def load_model(run_dir: Path, what: str = "evaluate", device: str = "cpu", spaces: tuple[Any, Any] | None = None,
+               **kwargs: Any) -> Any:
     """``PPO.load`` of the run's ``model.zip`` after checking it is a complete SB3 archive, else :class:`RunDirError`.
 
     ``spaces``: (observation space, action space) the model must have (those of the config's env).
@@ -479,7 +486,7 @@ def load_model(run_dir: Path, what: str = "evaluate", device: str = "cpu", space
     return model
 
 
-def env_spaces(config: TrainConfig):
+def env_spaces(config: TrainConfig) -> tuple[Any, Any]:
     """(observation space, action space) of the env ``config`` describes (built and closed)."""
     from .envs import make_env_from_config
 
@@ -502,7 +509,7 @@ class RunFolder:
     stats: object = None
 
 
-def load_run(run_dir, what: str = "train --resume", config: TrainConfig | None = None) -> RunFolder:
+def load_run(run_dir: PathLike, what: str = "train --resume", config: TrainConfig | None = None) -> RunFolder:
     """Read and check the whole run folder before anything is written; :class:`RunDirError` names the file.
 
     ``config`` (default: the saved one) is what the folder will be used with: the model must match its
@@ -524,7 +531,7 @@ def load_run(run_dir, what: str = "train --resume", config: TrainConfig | None =
     return RunFolder(run_dir, saved, summary, stats)
 
 
-def save_model(run_dir: Path, model) -> None:
+def save_model(run_dir: Path, model: Any) -> None:
     import io
 
     buf = io.BytesIO()

@@ -11,9 +11,12 @@ stable-baselines3 and torch are imported inside the functions.
 from __future__ import annotations
 
 import importlib.util
+import os
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from .. import __version__
 from .callbacks import SafetyTally, make_callbacks
@@ -41,7 +44,7 @@ from .storage import (
 )
 
 
-def make_vec_env(config: TrainConfig, monitor_dir: Path | None = None, append_monitor: bool = False):
+def make_vec_env(config: TrainConfig, monitor_dir: Path | None = None, append_monitor: bool = False) -> Any:
     """A ``DummyVecEnv`` of ``config.n_envs`` filtered envs, each in an SB3 ``Monitor`` recording the cost."""
     import_sb3(config.torch_threads)
     from stable_baselines3.common.monitor import Monitor
@@ -62,7 +65,7 @@ def make_vec_env(config: TrainConfig, monitor_dir: Path | None = None, append_mo
     return DummyVecEnv([factory(i) for i in range(config.n_envs)])
 
 
-def normalize(vec, config: TrainConfig, stats=None):
+def normalize(vec: Any, config: TrainConfig, stats: Any = None) -> Any:
     """Wrap ``vec`` in VecNormalize per ``config`` (or re-attach the saved ``stats``); no-op if disabled."""
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -77,7 +80,7 @@ def normalize(vec, config: TrainConfig, stats=None):
                         clip_obs=config.clip_obs, gamma=config.ppo.gamma)
 
 
-def build_ppo(config: TrainConfig, env, tensorboard_log: str | None = None, verbose: int = 0):
+def build_ppo(config: TrainConfig, env: Any, tensorboard_log: str | None = None, verbose: int = 0) -> Any:
     """SB3 ``PPO("MlpPolicy", env, ...)`` with the hyperparameters of ``config.ppo``."""
     import_sb3(config.torch_threads)
     import torch
@@ -123,8 +126,8 @@ def _episode_stats(model) -> dict:
     }
 
 
-def train(config: TrainConfig, out, resume: bool = False, progress_bar: bool = True, verbose: int = 0,
-          log=None) -> dict:
+def train(config: TrainConfig, out: str | os.PathLike[str], resume: bool = False, progress_bar: bool = True,
+          verbose: int = 0, log: Callable[[str], object] | None = None) -> dict[str, Any]:
     """Train (or, with ``resume``, continue) PPO per ``config``; write the run into ``out``; return the summary.
 
     ``config.timesteps`` env steps are added to the model's count (so a resumed run continues it).

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .deps import MissingDependencyError
 from .envs import make_env
 from .storage import write_bytes_atomic
+
+if TYPE_CHECKING:
+    from .evaluate import Agent
 
 FORMATS = ("gif", "mp4")
 
@@ -22,7 +26,7 @@ def check_video_deps(fmt: str) -> None:
         raise MissingDependencyError("MP4 video needs imageio-ffmpeg: pip install imageio-ffmpeg (or use --video-format gif)")
 
 
-def record_video(agent, filter_name: str, mass: float, seed: int, path: Path, fmt: str = "gif",
+def record_video(agent: Agent, filter_name: str, mass: float, seed: int, path: Path, fmt: str = "gif",
                  backend: str | None = None, every: int = 2) -> Path:
     """Run one episode at ``mass`` with ``filter_name`` in ``rgb_array`` mode and write every ``every``-th frame."""
     import imageio.v3 as iio
