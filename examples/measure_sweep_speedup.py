@@ -28,14 +28,14 @@ grid:
 train:
   env: pendulum
   constraint: position
-  safety: energy
+  safety: sampled
   timesteps: {timesteps}
   n_envs: 2
   checkpoint_every: 0
 evaluate:
   masses: [0.1, 1, 10]
   episodes: 2
-  filters: [energy, model-based, none]
+  filters: [sampled, model-based, none]
   plots: false
 resources:
   cpus_per_trial: 1

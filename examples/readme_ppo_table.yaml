@@ -5,29 +5,29 @@ name: readme-ppo-table
 grid:                                   # a list of grids: the union of their trials
   - env: [pendulum]
     constraint: [position]
-    safety: [energy, none]
+    safety: [sampled, none]
     timesteps: [100000]
     evaluate.episodes: [5]
   - env: [pendulum]
     constraint: [velocity]
-    safety: [energy]
+    safety: [sampled]
     timesteps: [100000]
     evaluate.episodes: [5]
   - env: [arm]
     constraint: [position]
-    safety: [energy, none]
+    safety: [sampled, none]
     timesteps: [60000]
     evaluate.episodes: [3]
   - env: [arm]
     constraint: [velocity]
-    safety: [energy]
+    safety: [sampled]
     timesteps: [60000]
     evaluate.episodes: [3]
 train:
   seed: 0
 evaluate:
   masses: [0.1, 0.3, 1, 3, 10]
-  filters: [energy, model-based, none]
+  filters: [sampled, model-based, none]
   plots: true
 resources:
   cpus_per_trial: 1

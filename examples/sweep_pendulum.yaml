@@ -1,11 +1,11 @@
-# A small sweep: the pendulum's position limit, PPO with and without the energy filter, two seeds.
+# A small sweep: the pendulum's position limit, PPO with and without the default (sampled-data energy) filter, two seeds.
 # 4 trials of 10k PPO steps; about 1 min per trial on one core (2 at once on a 2-core machine).
 #   safe-energy-gym sweep examples/sweep_pendulum.yaml --out sweeps/pendulum
-name: pendulum-energy-vs-none
+name: pendulum-sampled-vs-none
 grid:                              # every combination is one trial
   env: [pendulum]                  # pendulum | arm (or the full ids)
   constraint: [position]           # position | velocity
-  safety: [energy, none]           # energy | paper | model-based | none (the filter during training)
+  safety: [sampled, none]           # sampled | paper | model-based | none (the filter during training)
   mass_range: [[0.1, 10.0]]        # kg; a list of [min, max] ranges
   seed: [0, 1]
 train:                             # the same for every trial; unset keys take the env's recipe
@@ -16,7 +16,7 @@ train:                             # the same for every trial; unset keys take t
 evaluate:                          # like `safe-energy-gym evaluate`, in each trial's run folder
   masses: [0.1, 1, 10]
   episodes: 2
-  filters: [energy, model-based, none]
+  filters: [sampled, model-based, none]
   plots: true
 resources:
   cpus_per_trial: 1                # PPO runs on one torch thread

@@ -7,7 +7,7 @@ Nothing here imports ray (a bad config fails before Ray starts). A config::
                                     # such mappings: the union of their grids)
       env: [pendulum]
       constraint: [position, velocity]
-      safety: [energy, none]
+      safety: [sampled, none]       # the filter during training
       mass_range: [[0.1, 10.0]]     # a list of [min, max] pairs (kg)
       seed: [0, 1, 2]
       ppo.learning_rate: [1.0e-3]   # PPO settings as ppo.<field>
@@ -19,7 +19,7 @@ Nothing here imports ray (a bad config fails before Ray starts). A config::
     evaluate:                       # arguments of safe_energy_gym.agents.evaluate.evaluate
       masses: [0.1, 1, 10]
       episodes: 3
-      filters: [energy, model-based, none]
+      filters: [sampled, model-based, none]
       plots: true                   # the evaluate command's PNGs in each run folder
     resources:
       cpus_per_trial: 1             # Ray CPUs reserved per trial (PPO runs on one torch thread)
@@ -191,7 +191,7 @@ def _mass_ranges(values, where: str) -> list:
 
 
 def _check_evaluate(section: dict) -> dict:
-    from ..agents.config import BACKENDS, SAFETY_CHOICES
+    from ..agents.config import BACKENDS, SAFETY_CHOICES, SAFETY_NAMES, canonical_safety
 
     bad = sorted(set(section) - set(EVAL_KEYS))
     if bad:
@@ -206,7 +206,10 @@ def _check_evaluate(section: dict) -> dict:
         raise SweepConfigError(f"evaluate.masses: got {ev['masses']!r}; expected finite masses > 0 (kg).")
     filters = [str(f) for f in _list(ev["filters"], "evaluate.filters")]
     if any(f not in SAFETY_CHOICES for f in filters):
-        raise SweepConfigError(f"evaluate.filters: got {filters}; expected one or more of {', '.join(SAFETY_CHOICES)}.")
+        raise SweepConfigError(f"evaluate.filters: got {filters}; expected one or more of {', '.join(SAFETY_NAMES)}.")
+    filters = [canonical_safety(f) for f in filters]
+    if len(set(filters)) < len(filters):
+        raise SweepConfigError(f"evaluate.filters: got {ev['filters']}; expected each filter once.")
     for key in ("episodes", "seed"):
         v = ev[key]
         if not isinstance(v, int) or isinstance(v, bool) or v < (1 if key == "episodes" else 0):
@@ -282,6 +285,10 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
             raise SweepConfigError(f"keys {both} are both in {at} and train; keep each in one of them.")
         if "mass_range" in grid:
             grid["mass_range"] = _mass_ranges(grid["mass_range"], at)
+        if "safety" in grid:  # the current names (energy -> sampled): the same trial has one id
+            from ..agents.config import canonical_safety
+
+            grid["safety"] = [canonical_safety(v) if isinstance(v, str) else v for v in grid["safety"]]
         grids.append(grid)
     if "mass_range" in fixed:
         if not (isinstance(fixed["mass_range"], list) and len(fixed["mass_range"]) == 2):

@@ -139,7 +139,7 @@ def aggregate_table(groups: list[dict], records) -> str:
         rows.append([f"{env}, {cfg_env.get('constraint', '')}", cfg_env.get("safety", ""),
                      _param_str(g["params"], skip=("env", "constraint", "safety")) or "-",
                      ", ".join(str(s) for s in g["seeds"]), ", ".join(f"{s:,}" for s in steps if s is not None),
-                     _fmt_ms(g["violating_training_steps"], ".1f" if n > 1 else ".0f", n),
+                     _fmt_ms(g["violating_training_steps"], ",.1f" if n > 1 else ",.0f", n),
                      _fmt_ms(g["final_return"], ".1f", n), _fmt_ms(g["training_intervention_rate"], ".3f", n),
                      " / ".join(evals), _fmt_ms(g["wall_s"], ".0f", n)])
     return _md_table(header, rows)
@@ -151,7 +151,7 @@ def trials_table(rows: list[dict], filters) -> str:
     out = []
     for r in rows:
         status = r["status"] + (" (earlier run)" if r.get("skipped") else "")
-        cells = [r["id"], status, _num(r["final_return"]), _num(r["violating_training_steps"], "d"),
+        cells = [r["id"], status, _num(r["final_return"]), _num(r["violating_training_steps"], ",d"),
                  _num(r["training_intervention_rate"], ".3f")]
         for f in filters:
             e = r["eval"].get(f)

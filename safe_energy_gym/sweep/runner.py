@@ -18,6 +18,7 @@ without an "ok" record; an unfinished or failed trial's old folder is set aside 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import sys
@@ -78,6 +79,13 @@ def trial_dir(out: Path, trial_id: str) -> Path:
     return Path(out) / TRIALS_DIR / trial_id
 
 
+class _NoTuneRestoreHint(logging.Filter):
+    """Drop Tune's "Resume experiment with: Tuner.restore(...)" hint: a sweep continues with ``--resume``."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Tuner.restore(" not in record.getMessage()
+
+
 def _trial_name(trial) -> str:
     return trial.config["trial"]["id"]
 
@@ -97,6 +105,9 @@ def start_ray(address: str | None = None, num_cpus: int | None = None) -> dict:
                                    "start one with `ray start --head`, or drop --address for a local instance.") from exc
         mode = "joined"
     else:
+        # Ray starts its workers at nice 15, so on a shared machine a sweep's trials would yield to every other
+        # job; run them at the priority `safe-energy-gym train` runs at (RAY_worker_niceness=15 restores Ray's)
+        os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False, log_to_driver=False)
         mode = "local"
     return {"mode": mode, "address": address, "startup_s": time.perf_counter() - t0, "started_here": True,
@@ -206,6 +217,8 @@ def run_sweep(config: SweepConfig, out, address: str | None = None, max_concurre
                     callbacks=[_progress_callback(tune, len(config.trials), skipped, log)]),
             )
             os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # the legacy reporter: verbose=0 is silent
+            hint_filter = _NoTuneRestoreHint()
+            logging.getLogger("ray.tune.tune").addFilter(hint_filter)
             handler = signal.getsignal(signal.SIGINT)
             t0 = time.perf_counter()
             try:
@@ -215,6 +228,7 @@ def run_sweep(config: SweepConfig, out, address: str | None = None, max_concurre
                 interrupted = True
             finally:
                 t_trials = time.perf_counter() - t0
+                logging.getLogger("ray.tune.tune").removeFilter(hint_filter)
                 if signal.getsignal(signal.SIGINT) is not handler:
                     signal.signal(signal.SIGINT, handler)
             by_id = {}

@@ -14,7 +14,7 @@ import pytest
 #: tiny budgets: these tests check the plumbing (Ray, folders, records, resume, errors), not the learning
 TINY_TRAIN = {"timesteps": 256, "n_envs": 1, "checkpoint_every": 0,
               "ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1, "net_arch": [16, 16]}}
-TINY_EVAL = {"masses": [1.0], "episodes": 1, "filters": ["energy", "none"], "plots": False}
+TINY_EVAL = {"masses": [1.0], "episodes": 1, "filters": ["sampled", "none"], "plots": False}
 
 
 def require(module: str):

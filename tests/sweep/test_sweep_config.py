@@ -14,15 +14,15 @@ from safe_energy_gym.sweep import SweepConfigError, load_config, parse_config  #
 
 
 def _data(**over):
-    return {"grid": {"safety": ["energy", "none"], "seed": [0, 1]}, "train": TINY_TRAIN, "evaluate": TINY_EVAL,
+    return {"grid": {"safety": ["sampled", "none"], "seed": [0, 1]}, "train": TINY_TRAIN, "evaluate": TINY_EVAL,
             **over}
 
 
 def test_grid_expands_to_every_combination_with_stable_readable_ids():
     cfg = parse_config(_data())
     assert len(cfg.trials) == 4
-    assert [t.params for t in cfg.trials] == [{"safety": s, "seed": k} for s in ("energy", "none") for k in (0, 1)]
-    assert cfg.trials[0].id.startswith("energy-s0-")
+    assert [t.params for t in cfg.trials] == [{"safety": s, "seed": k} for s in ("sampled", "none") for k in (0, 1)]
+    assert cfg.trials[0].id.startswith("sampled-s0-")
     assert len({t.id for t in cfg.trials}) == 4
     assert [t.id for t in parse_config(_data()).trials] == [t.id for t in cfg.trials]  # same config, same ids
 
@@ -38,8 +38,8 @@ def test_trial_config_takes_grid_then_train_then_recipe_values():
 
 
 def test_same_trial_in_an_extended_grid_keeps_its_id():
-    small = parse_config(_data(grid={"safety": ["energy"], "seed": [0]}))
-    big = parse_config(_data(grid={"safety": ["energy", "none"], "seed": [0, 1]}))
+    small = parse_config(_data(grid={"safety": ["sampled"], "seed": [0]}))
+    big = parse_config(_data(grid={"safety": ["sampled", "none"], "seed": [0, 1]}))
     assert small.trials[0].id in {t.id for t in big.trials}
 
 
@@ -50,7 +50,7 @@ def test_yaml_reads_exponent_floats(tmp_path):
 
 
 @pytest.mark.parametrize("data, needle", [
-    ({"grid": {"safety": ["energy"]}, "trian": {}}, "unknown keys ['trian']"),
+    ({"grid": {"safety": ["sampled"]}, "trian": {}}, "unknown keys ['trian']"),
     ({"grid": {}}, "grid"),
     ({"grid": {"saftey": ["energy"]}}, "unknown key 'saftey'"),
     ({"grid": {"safety": ["energy", "bogus"]}}, "--safety"),
@@ -105,3 +105,9 @@ def test_example_config_is_valid():
     assert examples
     for path in examples:
         assert load_config(path).trials
+
+
+def test_old_filter_name_energy_is_the_same_trial_as_sampled():
+    old = parse_config(_data(grid={"safety": ["energy"]}, evaluate={**TINY_EVAL, "filters": ["energy", "none"]}))
+    new = parse_config(_data(grid={"safety": ["sampled"]}, evaluate={**TINY_EVAL, "filters": ["sampled", "none"]}))
+    assert old.trials[0].id == new.trials[0].id and old.trials[0].evaluate["filters"] == ["sampled", "none"]

@@ -29,6 +29,7 @@ pytestmark = pytest.mark.timeout(120)
 def ray_instance():
     """One local Ray instance for the module; the sweeps in this process use it (they do not start their own),
     a sweep in a subprocess joins it with --address."""
+    os.environ.setdefault("RAY_worker_niceness", "0")  # as the sweep command's own instance (see runner.start_ray)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         yield ray.get_runtime_context().gcs_address
@@ -41,7 +42,7 @@ def _trial_dirs(out):
 
 
 def test_tiny_sweep_runs_two_trials_on_ray_and_writes_run_folders_and_results(tmp_path, ray_instance):
-    cfg = write_config(tmp_path / "tiny.yaml", {"safety": ["energy", "none"]})
+    cfg = write_config(tmp_path / "tiny.yaml", {"safety": ["sampled", "none"]})
     out = tmp_path / "out"
     r = run_cli("sweep", cfg, "--out", out, "--max-concurrent", "2")
     assert r.rc == 0, r
@@ -49,19 +50,19 @@ def test_tiny_sweep_runs_two_trials_on_ray_and_writes_run_folders_and_results(tm
     assert data["counts"] == {"ok": 2, "error": 0, "pending": 0}
     assert data["ray"]["mode"] == "existing" and data["max_concurrent"] == 2
     rows = {row["params"]["safety"]: row for row in data["trials"]}
-    assert set(rows) == {"energy", "none"}
+    assert set(rows) == {"sampled", "none"}
     for safety, row in rows.items():
         run = out / "trials" / row["id"] / "run"
         for name in ("model.zip", "config.json", "vecnormalize.pkl", "train_summary.json", "eval.json", "eval.md"):
             assert (run / name).is_file(), (safety, name)
         assert json.loads((run / "config.json").read_text())["safety"] == safety
         assert row["timesteps"] == 256 and row["final_return"] is not None and row["wall_s"] > 0
-        assert set(row["eval"]) == {"energy", "none"} and len(row["eval_rows"]) == 2
+        assert set(row["eval"]) == {"sampled", "none"} and len(row["eval_rows"]) == 2
         summary = json.loads((run / "train_summary.json").read_text())
         assert row["violating_training_steps"] == summary["violations_total"]
         assert not list(run.glob(".*.tmp"))  # atomic writes leave no temporaries
-    assert rows["energy"]["violating_training_steps"] == 0  # the filter keeps the limit during training
-    assert rows["energy"]["eval"]["energy"]["violation_steps"] == 0
+    assert rows["sampled"]["violating_training_steps"] == 0  # the filter keeps the limit during training
+    assert rows["sampled"]["eval"]["sampled"]["violation_steps"] == 0
     md = (out / "sweep.md").read_text()
     assert "## Aggregated over seeds" in md and "## Trials" in md and rows["none"]["id"] in md
     for png in ("sweep_return_vs_violations.png", "sweep_violations_per_mass.png"):
