@@ -61,8 +61,6 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
     given = {k: getattr(args, k) for k in _FIELDS if getattr(args, k) is not None}
     if "env" in given:
         given["env"] = resolve_env_id(given["env"])
-    if "safety" in given:
-        given["safety"] = canonical_safety(given["safety"])
     if "mass_range" in given:
         given["mass_range"] = tuple(given["mass_range"])
     if args.resume:
@@ -72,7 +70,7 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
             if key in ("seed", "device", "checkpoint_every"):
                 continue
             old = getattr(saved, _FIELDS[key])
-            if value != old:
+            if (canonical_safety(value) != canonical_safety(old)) if key == "safety" else value != old:
                 raise CLIError(
                     f"--resume: {args.out} was trained with --{key.replace('_', '-')} {old}, got {value}; "
                     f"drop --{key.replace('_', '-')} to resume, or choose another --out for a new run."

@@ -39,7 +39,8 @@ CONSTRAINTS = ("position", "velocity")
 #: paper's energy barrier made safe at the actuator's fixed tick (sampled-data); paper = the paper's
 #: continuous-time model-free filter; model-based = the nominal-mass CBF baseline; none = no filter.
 SAFETY_NAMES = ("sampled", "paper", "model-based", "none")
-#: Old names still accepted (silently) and mapped to the current one: ``energy`` was the CLI's name of ``sampled``.
+#: Old names still accepted (silently; kept as written, e.g. in a sweep's labels) and mapped to the current
+#: one's formulation: ``energy`` was the CLI's name of ``sampled``.
 SAFETY_ALIASES: dict[str, str] = {"energy": "sampled"}
 #: Every accepted ``--safety`` / ``--filters`` value: the names and their aliases.
 SAFETY_CHOICES = SAFETY_NAMES + tuple(SAFETY_ALIASES)
@@ -90,7 +91,6 @@ class TrainConfig:
         _choice(self.constraint, CONSTRAINTS, "constraint", "--constraint")
         if not isinstance(self.safety, str) or self.safety not in SAFETY_CHOICES:
             raise InvalidParameterError(f"--safety: got {self.safety!r}; expected one of {', '.join(SAFETY_NAMES)}.")
-        object.__setattr__(self, "safety", canonical_safety(self.safety))
         _choice(self.backend, BACKENDS, "backend", "--backend")
         _choice(self.device, DEVICES, "device", "--device")
         mr = self.mass_range

@@ -89,9 +89,9 @@ def test_one_vocabulary_sampled_with_energy_as_a_silent_alias():
     assert TrainConfig().safety == "sampled"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert make_config("pendulum", safety="energy").safety == "sampled"
+        assert make_config("pendulum", safety="energy").formulation == "sampled"
         old = make_config("pendulum").to_dict() | {"safety": "energy"}  # a config.json written before the rename
-        assert TrainConfig.from_dict(old, complete=True).safety == "sampled"
+        assert TrainConfig.from_dict(old, complete=True).formulation == "sampled"
     from safe_energy_gym.agents.envs import make_env
 
     env = make_env("safe_energy_gym/Pendulum-v0", "position", "energy")

@@ -438,7 +438,7 @@ def test_evaluate_help_and_readme_say_a_run_folder_is_trusted_code():
     text = " ".join(out.split())
     assert "trusted code" in text and "vecnormalize.pkl is a Python pickle" in text, text
     readme = " ".join((REPO / "README.md").read_text().split())
-    at = readme.index("safe-energy-gym evaluate runs/pendulum")
+    at = readme.index("safe-energy-gym evaluate runs/demo")
     assert "trusted code" in readme[at: at + 3000] and "pickle" in readme[at: at + 3000]
 
 

@@ -84,7 +84,8 @@ def test_resume_continues_step_count_and_appends(cli, sampled_run, tmp_path):
     before = json.loads((run_dir / "train_summary.json").read_text())
     events_before = sorted((run_dir / "tb").glob("*/events.out.tfevents.*"))
     steps_before = max(e.step for e in _scalars(run_dir).Scalars("safety/violations"))
-    res = cli("train", "--out", run_dir, "--resume", "--timesteps", RESUME_STEPS)
+    # "energy", the old name of "sampled", is the same filter: the resume is accepted
+    res = cli("train", "--out", run_dir, "--resume", "--safety", "energy", "--timesteps", RESUME_STEPS)
     assert res.rc == 0, res
     after = json.loads((run_dir / "train_summary.json").read_text())
     assert after["timesteps_total"] >= before["timesteps_total"] + RESUME_STEPS
