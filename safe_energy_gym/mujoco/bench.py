@@ -7,7 +7,9 @@
   and random scales, with and without the filter: episodes that violated, violation ticks, uncertified
   ticks, ticks with unmodelled forces, interventions, peak torque.
 
-``python -m safe_energy_gym.mujoco.bench [--quick] [--out DIR]`` prints a markdown table and writes
+- :func:`train_records`: PPO env steps per second on Reacher with and without the filter.
+
+``python -m safe_energy_gym.mujoco.bench [--quick] [--train | --only-train] [--out DIR]`` prints a markdown table and writes
 ``DIR/bench_mujoco.json``.
 """
 
@@ -151,13 +153,44 @@ def safety_records(env_id: str, steps: int, n_random: int = 1, policies=None) ->
     return out
 
 
-def run(quick: bool = False) -> list[dict]:
+def train_records(env_id: str = "safe_energy_gym/MujocoReacher-v5", steps: int = 4096, n_envs: int = 4) -> list[dict]:
+    """PPO (stable-baselines3, MLP, CPU, one torch thread) env steps per second on ``env_id`` without and with
+    the filter (``Safe...`` id): one untimed warm-up rollout each, then ``steps`` timed steps each."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import safe_energy_gym  # noqa: F401
+
+    torch.set_num_threads(1)
+    safe_id = env_id.replace("safe_energy_gym/", "safe_energy_gym/Safe")
+    out = {}
+    for label, eid in (("unfiltered", env_id), ("filtered", safe_id)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            venv = make_vec_env(eid, n_envs=n_envs, seed=0)
+            model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=4, seed=0, device="cpu", verbose=0)
+            model.learn(total_timesteps=n_envs * 256, progress_bar=False)
+            t0 = time.perf_counter()
+            model.learn(total_timesteps=steps, reset_num_timesteps=False, progress_bar=False)
+            out[label] = steps / (time.perf_counter() - t0)
+        venv.close()
+    ctx = {"env": env_id, "n_envs": n_envs, "timed_steps": steps, "algo": "PPO MlpPolicy n_steps=256 n_epochs=4"}
+    name = env_id.split("/")[-1]
+    return [{"name": f"mujoco/{name}/ppo_steps_per_s_unfiltered", "value": out["unfiltered"], "unit": "steps/s", "context": ctx},
+            {"name": f"mujoco/{name}/ppo_steps_per_s_filtered", "value": out["filtered"], "unit": "steps/s", "context": ctx},
+            {"name": f"mujoco/{name}/ppo_ratio", "value": out["filtered"] / out["unfiltered"], "unit": "x", "context": ctx}]
+
+
+def run(quick: bool = False, train: bool = False) -> list[dict]:
     recs = []
     for env_id in ENVS:
         recs += cost_records(env_id, steps=10 if quick else 40, repeats=2 if quick else 3)
     steps = {"safe_energy_gym/MujocoReacher-v5": 50}
     for env_id in ENVS:
         recs += safety_records(env_id, steps=15 if quick else steps.get(env_id, 50), n_random=1 if quick else 2)
+    if train:
+        recs += train_records(steps=1024 if quick else 4096)
     return recs
 
 
@@ -174,8 +207,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m safe_energy_gym.mujoco.bench")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--train", action="store_true", help="also PPO throughput (needs the [train] extra)")
+    ap.add_argument("--only-train", action="store_true")
     args = ap.parse_args(argv)
-    recs = run(quick=args.quick)
+    recs = train_records(steps=1024 if args.quick else 4096) if args.only_train else run(quick=args.quick, train=args.train)
     print(format_table(recs))
     if args.out:
         p = Path(args.out)
@@ -188,4 +223,4 @@ if __name__ == "__main__":  # pragma: no cover
     raise SystemExit(main())
 
 
-__all__ = ["cost_records", "format_table", "run", "safety_records"]
+__all__ = ["cost_records", "format_table", "run", "safety_records", "train_records"]
