@@ -224,6 +224,11 @@ class MujocoRobot:
         self._jacp = np.zeros((3, nv))
         self._jacd = np.zeros((3, nv))
         self._ix = np.ix_(self.dof_adr, self.dof_adr)
+        a0 = int(self.dof_adr[0])
+        if np.array_equal(self.dof_adr, np.arange(a0, a0 + self.n)):  # contiguous dofs: slices, not fancy indexing
+            self._ix = (slice(a0, a0 + self.n), slice(a0, a0 + self.n))
+        # views into the MjData buffers (fixed for its lifetime): no attribute lookups on the hot path
+        self._v_qpos, self._v_qvel, self._v_cinert = self._d.qpos, self._d.qvel, self._d.cinert
         self._jix = np.ix_(self._ax, self.dof_adr)
         self._armature.setflags(write=False)
         # cinert masks: one row of body weights per "slot" (slot 0: the known bodies, then the groups)
@@ -294,10 +299,10 @@ class MujocoRobot:
         if key == self._key_pos:
             return
         d, m = self._d, self.mjmodel
-        d.qpos[self.qpos_adr] = q
+        self._v_qpos[self.qpos_adr] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        self._cinert[:] = d.cinert
+        self._cinert[:] = self._v_cinert
         self._key_pos = key
         self._key_vel = None
         self._basis = None
@@ -312,10 +317,10 @@ class MujocoRobot:
                 if i == 0 and not self._has_known:
                     out.append(None)
                     continue
-                np.multiply(self._cinert, self._masks[i], out=d.cinert)
+                np.multiply(self._cinert, self._masks[i], out=self._v_cinert)
                 mujoco.mj_crb(m, d)
                 _full_m(m, d, M)
-                out.append(_frozen(M[self._ix]))
+                out.append(_frozen(M[self._ix].copy()))
             D0 = _frozen(self._armature + out[0]) if out[0] is not None else self._armature
             self._basis = (D0, out[1:])
         return self._basis
@@ -325,14 +330,14 @@ class MujocoRobot:
         key = dq.tobytes()
         if key != self._key_vel:
             m, d, r = self.mjmodel, self._d, self._rne
-            d.qvel[self.dof_adr] = dq
+            self._v_qvel[self.dof_adr] = dq
             mujoco.mj_comVel(m, d)
             out = []
             for i in range(self._masks.shape[0]):
                 if i == 0 and not self._has_known:
                     out.append(None)
                     continue
-                np.multiply(self._cinert, self._masks[i], out=d.cinert)
+                np.multiply(self._cinert, self._masks[i], out=self._v_cinert)
                 mujoco.mj_rne(m, d, 0, r)
                 out.append(_frozen(r[self.dof_adr]))
             b0 = self._damping * dq
