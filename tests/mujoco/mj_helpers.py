@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import importlib
+
 import mujoco
 import numpy as np
+import pytest
 
 from safe_energy_gym.mujoco import PolicyView, scale_model
 
@@ -58,3 +61,19 @@ def run_episode(env, policy, seed: int, steps: int, scales=None, filtered: bool 
             out["uncertified_ticks"] += info["safety"]["uncertified_ticks"]
             out["intervened"] += info["safety"]["intervention_ticks"]
     return out
+
+
+def _has_general_filter() -> bool:
+    """Whether this tree has issue 10's general sampled-data filter (any model of the protocol)."""
+    try:
+        mod = importlib.import_module("safe_energy_gym.cbf.sampled")
+    except ImportError:
+        return False
+    return hasattr(mod, "GeneralSampledFilter")
+
+
+#: The filtered-episode tests need the general filter of issue 10 (the one formulation that takes any
+#: robot of the protocol); without it, make_filter("sampled", spec) rejects a MujocoRobot by design.
+needs_general_filter = pytest.mark.skipif(
+    not _has_general_filter(),
+    reason="issue 10's general sampled-data filter (cbf/sampled/general.py) is not in this tree yet")

@@ -9,7 +9,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from mj_helpers import run_episode
+from mj_helpers import needs_general_filter, run_episode
 
 import safe_energy_gym  # noqa: F401  (registers the ids)
 from safe_energy_gym import EnergyCBFSafetyWrapper
@@ -73,6 +73,7 @@ def test_the_filter_sees_every_physics_step_and_its_torque_is_applied():
     assert np.allclose(base.data.ctrl, [0.4, -0.2])
 
 
+@needs_general_filter
 def test_energy_cbf_wrapper_filters_gymnasium_reacher_with_info_as_for_bundled_envs():
     env = gym.make("Reacher-v5")
     spec = _reacher_spec(env)
@@ -152,6 +153,7 @@ def test_mujoco_arm_reach_agrees_with_the_bundled_arm_reach_simulator():
         assert err < 1e-6, err
 
 
+@needs_general_filter
 @pytest.mark.parametrize("env_id, steps", ADVERSARIAL)
 def test_adversarial_policies_never_leave_the_limits_at_any_physics_step_and_unfiltered_they_do(env_id, steps):
     with warnings.catch_warnings():

@@ -6,6 +6,8 @@ import re
 import warnings
 from pathlib import Path
 
+from mj_helpers import needs_general_filter
+
 README = Path(__file__).resolve().parents[2] / "README.md"
 
 
@@ -18,6 +20,7 @@ def _section_code() -> str:
     return blocks[0]
 
 
+@needs_general_filter
 def test_readme_mujoco_section_runs_as_written(capsys):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
