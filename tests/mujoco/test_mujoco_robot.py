@@ -188,3 +188,22 @@ def test_a_chain_with_an_unlisted_joint_is_rejected_naming_it():
         MujocoRobot(m, ARM3D_JOINTS)
     with pytest.raises(InvalidParameterError, match="not moved by joints"):
         MujocoRobot(m, ARM3D_JOINTS, site="tool", scaled_bodies=[["other"]])
+
+
+def test_mujoco_robot_of_the_mjcf_arm_equals_the_hand_written_two_link_arm():
+    """No hand-written kinematics: the protocol read off the MJCF arm is the bundled TwoLinkArm's, term by term
+    (to the 1e-12 kg m^2 rotational inertia MuJoCo requires per body)."""
+    from safe_energy_gym.models.arm import TwoLinkArm
+
+    _, robot = _mujoco_arm()
+    arm = TwoLinkArm(length=1.0, g=9.81)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q, dq = rng.uniform(0.2, 3.0, 2), rng.uniform(-3.0, 3.0, 2)
+        (D0, Ds), (A0, As) = robot.inertia_basis(q), arm.inertia_basis(q)
+        (b0, bs), (B0, Bs) = robot.bias_basis(q, dq), arm.bias_basis(q, dq)
+        assert np.allclose(D0, A0, atol=1e-11) and np.allclose(Ds, As, atol=1e-11)
+        assert np.allclose(b0, B0, atol=1e-11) and np.allclose(bs, Bs, atol=1e-11)
+        assert np.allclose(robot.task_point(q), arm.task_point(q), atol=1e-14)
+        assert np.allclose(robot.task_jacobian(q), arm.task_jacobian(q), atol=1e-14)
+        assert np.allclose(robot.task_jdot_qdot(q, dq), arm.task_jdot_qdot(q, dq), atol=1e-12)
