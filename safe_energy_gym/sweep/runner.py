@@ -166,14 +166,21 @@ def run_sweep(config: SweepConfig, out, address: str | None = None, max_concurre
 
     Returns the summary (see :func:`~safe_energy_gym.sweep.results.build_summary`) with ``interrupted``.
     """
-    from .results import build_summary, write_summary
-
     out = check_out_dir(out, resume)
     max_concurrent = max_concurrent or config.max_concurrent
     if max_concurrent is not None and max_concurrent < 1:
         raise SweepOutDirError(f"--max-concurrent: got {max_concurrent}; expected an integer >= 1.")
     ray, tune = import_tune()
     out.mkdir(parents=True, exist_ok=True)
+    from ..agents.storage import lock_run_dir
+
+    with lock_run_dir(out, exclusive=True, what="sweep"):  # one sweep at a time in a folder
+        return _run_locked(config, out, address, max_concurrent, log, plots, ray, tune)
+
+
+def _run_locked(config, out: Path, address, max_concurrent, log, plots: bool, ray, tune) -> dict:
+    from .results import build_summary, write_summary
+
     (out / TRIALS_DIR).mkdir(exist_ok=True)
     write_json_atomic(out / STATE, {"format": 1, **config.to_dict(),
                                     "specs": [t.to_dict() for t in config.trials]})

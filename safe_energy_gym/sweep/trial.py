@@ -106,7 +106,6 @@ def run_trial(spec: dict, trial_dir) -> dict:
 
     trial_dir = Path(trial_dir)
     trial_dir.mkdir(parents=True, exist_ok=True)
-    _set_aside(trial_dir)
     run_dir = trial_dir / RUN_DIR
     record = {"format": RECORD_FORMAT, "id": spec["id"], "params": spec["params"], "status": "running",
               "error": None, "traceback": None, "run_dir": str(run_dir), "host": socket.gethostname(),
@@ -114,6 +113,7 @@ def run_trial(spec: dict, trial_dir) -> dict:
               "evaluate": None, "config": spec["train"]}
     t0 = time.perf_counter()
     try:
+        _set_aside(trial_dir)
         from ..agents.evaluate import evaluate, write_results
         from ..agents.train import train
 

@@ -111,3 +111,25 @@ def test_old_filter_name_energy_is_the_same_trial_as_sampled():
     old = parse_config(_data(grid={"safety": ["energy"]}, evaluate={**TINY_EVAL, "filters": ["energy", "none"]}))
     new = parse_config(_data(grid={"safety": ["sampled"]}, evaluate={**TINY_EVAL, "filters": ["sampled", "none"]}))
     assert old.trials[0].id == new.trials[0].id and old.trials[0].evaluate["filters"] == ["sampled", "none"]
+
+
+def test_second_sweep_in_the_same_folder_is_refused_while_one_runs(tmp_path):
+    import subprocess
+    import sys
+
+    require("ray")
+    cfg = write_config(tmp_path / "ok.yaml", {"seed": [0]})
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen(  # another process holds the folder's lock, as a running sweep does
+        [sys.executable, "-c", "import fcntl, os, sys, time; fd = os.open(sys.argv[1], os.O_RDONLY); "
+         "fcntl.flock(fd, fcntl.LOCK_EX); print('locked', flush=True); time.sleep(60)", str(out)],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        r = run_cli("sweep", cfg, "--out", out)
+    finally:
+        holder.kill()
+        holder.communicate()
+    assert r.rc == 2 and len(error_lines(r.err)) == 1 and "lock" in r.err, r
+    assert not (out / "sweep_state.json").exists()
