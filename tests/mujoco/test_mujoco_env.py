@@ -239,3 +239,28 @@ def test_a_diverging_simulation_that_mujoco_resets_is_reported_not_hidden():
         unstable += info["unmodelled"]["unstable"]
     assert unstable >= 1
     assert f.total_uncertified >= unstable
+
+
+@needs_general_filter
+@pytest.mark.xfail(strict=False, reason="issue 10's general filter overshoots the x_e_dot face by 1.6e-4 m/s here; "
+                   "the same episode on the bundled ArmReach-v0 (same filter, states within 1e-12) does too")
+def test_velocity_mode_known_overshoot_of_the_general_filter():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = EnergyCBFSafetyWrapper(gym.make("safe_energy_gym/MujocoArmReach-v0", constraint="velocity"))
+    out = run_episode(env, make_policy("uniform"), 3, 15, (0.1, 0.1))
+    assert out["violation_ticks"] == 0
+
+
+@needs_general_filter
+def test_the_filter_never_sees_the_true_scales():
+    """Same measured state and agent torque, different true scales: the same filtered torque."""
+    outs = []
+    for scales in [(0.1, 0.1), (10.0, 10.0), (0.1, 10.0)]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            env = EnergyCBFSafetyWrapper(gym.make("safe_energy_gym/MujocoReacherLowArmature-v5"))
+        env.reset(seed=4, options={"scales": scales})
+        assert np.allclose(env.unwrapped.mujoco_hook.scales, scales)
+        outs.append(env.filter.filter_tick([0.3, 1.9], [2.0, 4.0], [0.5, 0.5]))
+    assert outs[0] == outs[1] == outs[2]
