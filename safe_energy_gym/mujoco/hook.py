@@ -112,7 +112,7 @@ class MujocoHook:
         self._h = _constraint_h(robot, spec.constraints)
         lim = [(j, a) for j, a in zip(robot.joint_ids, robot.qpos_adr, strict=True) if m.jnt_limited[j]]
         self._lim_adr = np.array([a for _, a in lim], dtype=int)
-        self._lim_lo = np.array([m.jnt_range[j, 0] + 0.0 * m.jnt_margin[j] for j, _ in lim], dtype=float)
+        self._lim_lo = np.array([m.jnt_range[j, 0] for j, _ in lim], dtype=float)
         self._lim_hi = np.array([m.jnt_range[j, 1] for j, _ in lim], dtype=float)
         self._lim_margin = np.array([m.jnt_margin[j] for j, _ in lim], dtype=float)
         self.filter = None
