@@ -21,7 +21,16 @@ FILTERS = {
     "model-based/osqp": ("model-based", "osqp"),
 }
 
-ENV_IDS = ("safe_energy_gym/Pendulum-v0", "safe_energy_gym/ArmReach-v0")
+ENV_IDS = ("safe_energy_gym/Pendulum-v0", "safe_energy_gym/ArmReach-v0", "safe_energy_gym/ChainReach-v0")
+
+
+def n_scales(env_id: str, **env_kwargs) -> int:
+    """Number of unknown masses of the env's model (1 pendulum, 2 arm, n_links chain)."""
+    env = gym.make(env_id, **env_kwargs)
+    try:
+        return int(env.unwrapped.model.n_masses)
+    finally:
+        env.close()
 GRID_MASSES = (0.1, 0.3, 1.0, 3.0, 10.0)
 
 

@@ -1,7 +1,8 @@
 """Adversarial agents for the safety bench and tests: they read the true state and push to leave.
 
 Each policy is ``policy(env_unwrapped) -> action`` in [-1, 1]^n after ``policy.reset(rng)``.
-- ``outward``: full authority toward the nearest limit (position) or to raise the limited velocity;
+- ``outward``: full authority toward the nearest limit (position) or to raise the limited velocity
+  (task space; joint space when every constraint is a joint limit or a joint-velocity limit);
 - ``along-velocity``: full authority along the current (task-space) velocity;
 - ``bang-bang``: a random vertex of [-1, 1]^n, switched at random times (10 % per step);
 - ``uniform``: uniformly random actions.
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cbf.constraints import PositionLimits
+from ..cbf.constraints import JointLimits, JointVelocityLimits, PositionLimits, VelocityLimit
 
 
 def _task_direction_to_action(env, direction: np.ndarray) -> np.ndarray:
@@ -24,18 +25,49 @@ def _task_direction_to_action(env, direction: np.ndarray) -> np.ndarray:
     return u / peak
 
 
-def _outward_direction(env) -> np.ndarray:
+def _constraints(env) -> tuple:
     c = env.safety_spec.constraint
+    return c if isinstance(c, tuple) else (c,)
+
+
+def _outward_direction(env) -> np.ndarray:
+    """Task-space direction toward the nearest face of the task box (or +axis of a task velocity limit)."""
     n = env.model.task_point(env.q).shape[0]
     d = np.zeros(n)
-    if isinstance(c, PositionLimits):
-        p = env.model.task_point(env.q)
-        dists = c.face_distances(p)
-        i = int(np.argmin(dists))
-        d[i // 2] = 1.0 if i % 2 == 0 else -1.0
-    else:
-        d[c.axis] = 1.0
+    for c in _constraints(env):
+        if isinstance(c, PositionLimits):
+            p = env.model.task_point(env.q)
+            dists = c.face_distances(p)
+            i = int(np.argmin(dists))
+            d[i // 2] = 1.0 if i % 2 == 0 else -1.0
+            return d
+    for c in _constraints(env):
+        if isinstance(c, VelocityLimit):
+            d[c.axis] = 1.0
+            return d
+    d[0] = 1.0
     return d
+
+
+def _joint_outward(env):
+    """Joint-space action toward the nearest joint limit (JointLimits) or raising every |qdot_j|
+    (JointVelocityLimits), or None when the constraint is task-space only."""
+    cons = _constraints(env)
+    if any(isinstance(c, (PositionLimits, VelocityLimit)) for c in cons):
+        return None
+    q, dq = env.q, env.dq
+    for c in cons:
+        if isinstance(c, JointVelocityLimits):
+            return np.where(dq >= 0.0, 1.0, -1.0)
+    for c in cons:
+        if isinstance(c, JointLimits):
+            up = np.asarray(c.upper) - q
+            lo = q - np.asarray(c.lower)
+            a = np.zeros_like(q)
+            j = int(np.argmin(np.minimum(up, lo)))
+            a[j] = 1.0 if up[j] < lo[j] else -1.0
+            return a
+    return None
 
 
 class Policy:
@@ -52,6 +84,9 @@ class Outward(Policy):
     name = "outward"
 
     def __call__(self, env) -> np.ndarray:
+        a = _joint_outward(env)
+        if a is not None:
+            return a
         return _task_direction_to_action(env, _outward_direction(env))
 
 

@@ -5,13 +5,19 @@ from __future__ import annotations
 import math
 import time
 
-from .episodes import ENV_IDS, FILTERS, episode_plan, make_env, run_episode
+from .episodes import ENV_IDS, FILTERS, episode_plan, make_env, n_scales, run_episode
 from .policies import POLICIES, make_policy
 
 
 def run_cell(env_id: str, constraint: str, filter_label: str, plan, steps: int) -> dict:
-    """Run the episodes of ``plan`` on one cell; returns its summary row."""
-    env = make_env(env_id, constraint, filter_label)
+    """Run the episodes of ``plan`` on one cell; returns its summary row (None if the filter cannot be
+    built for the env)."""
+    from ..errors import InvalidParameterError
+
+    try:
+        env = make_env(env_id, constraint, filter_label)
+    except InvalidParameterError:
+        return None  # the formulation cannot be built for this robot (e.g. the paper's rows need its bounds)
     n_ep = n_bad = n_steps = bad_steps = unc = fb = 0
     h_min = math.inf
     peak = 0.0
@@ -43,16 +49,19 @@ def run(quick: bool = False, n_random: int | None = None, steps: int | None = No
     n_random = (1 if quick else 20) if n_random is None else n_random
     steps = (10 if quick else 100) if steps is None else steps
     filters = list(FILTERS) if filters is None else list(filters)
-    env_ids = list(ENV_IDS) if env_ids is None else list(env_ids)
+    # quick (the test suite's smoke run): the pendulum and the arm only; the chain is in the full run
+    env_ids = list(ENV_IDS[:2] if quick else ENV_IDS) if env_ids is None else list(env_ids)
     constraints = ["position", "velocity"] if constraints is None else list(constraints)
     rows = []
     records = []
     for env_id in env_ids:
-        n_links = 2 if "Arm" in env_id else 1
+        n_links = n_scales(env_id)
         plan = episode_plan(n_random, list(POLICIES), seed=seed, n_links=n_links)
         for constraint in constraints:
             for label in filters:
                 row = run_cell(env_id, constraint, label, plan, steps)
+                if row is None:
+                    continue
                 rows.append(row)
                 if progress is not None:
                     progress(row)

@@ -6,12 +6,14 @@ import gymnasium as gym
 
 PENDULUM_ID = "safe_energy_gym/Pendulum-v0"
 ARM_ID = "safe_energy_gym/ArmReach-v0"
+CHAIN_ID = "safe_energy_gym/ChainReach-v0"
 #: 200 agent steps = 4 s at the default agent_hz = 50.
 MAX_EPISODE_STEPS = 200
 
 _ENTRY_POINTS = {
     PENDULUM_ID: "safe_energy_gym.envs.pendulum:PendulumEnv",
     ARM_ID: "safe_energy_gym.envs.arm_reach:ArmReachEnv",
+    CHAIN_ID: "safe_energy_gym.envs.chain_reach:ChainReachEnv",
 }
 
 
@@ -24,7 +26,8 @@ DISABLE_ENV_CHECKER = True
 
 
 def register_envs() -> None:
-    """Register ``safe_energy_gym/Pendulum-v0`` and ``safe_energy_gym/ArmReach-v0`` (idempotent)."""
+    """Register ``safe_energy_gym/Pendulum-v0``, ``safe_energy_gym/ArmReach-v0`` and
+    ``safe_energy_gym/ChainReach-v0`` (n-link planar chain; idempotent)."""
     for env_id, entry_point in _ENTRY_POINTS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS,

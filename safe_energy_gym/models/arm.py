@@ -106,7 +106,7 @@ class TwoLinkArm:
     def enclose(self, q_lo, q_hi, dq_lo, dq_hi):
         """Rigorous enclosures over a state box (protocol, :class:`.protocol.Enclosure`): interval
         evaluation of (66), (68) and the basis above (:mod:`.interval`)."""
-        from .interval import Interval, icos, isin, isq
+        from .interval import Interval, icos, interval_pair, isin, isq
         from .protocol import Enclosure
 
         q1, q2 = Interval(float(q_lo[0]), float(q_hi[0])), Interval(float(q_lo[1]), float(q_hi[1]))
@@ -121,10 +121,7 @@ class TwoLinkArm:
         Z = Interval(0.0)
 
         def pair(m):
-            arr = np.asarray(m, dtype=object)
-            lo = np.vectorize(lambda v: v.lo if isinstance(v, Interval) else float(v), otypes=[float])(arr)
-            hi = np.vectorize(lambda v: v.hi if isinstance(v, Interval) else float(v), otypes=[float])(arr)
-            return lo, hi
+            return interval_pair(m)
 
         A1 = [[Z, Z], [Z, Interval(l2)]]
         off = (c - 1.0) * l2

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from ..errors import InvalidParameterError
-from .interval import Interval, icos, isin, isq
+from .interval import Interval, icos, interval_pair, isin, isq
 from .protocol import Enclosure
 
 
@@ -224,10 +224,7 @@ class PlanarChain:
         pt, (Jx, Jy), jd = self._tip(c, s, om2)
 
         def pair(m):
-            arr = np.asarray(m, dtype=object)
-            lo = np.vectorize(lambda v: v.lo if isinstance(v, Interval) else float(v), otypes=[float])(arr)
-            hi = np.vectorize(lambda v: v.hi if isinstance(v, Interval) else float(v), otypes=[float])(arr)
-            return lo, hi
+            return interval_pair(m)
 
         A = np.diag(self.armature)
         b0 = [Interval(d) * x for d, x in zip(self.damping, dq, strict=True)]

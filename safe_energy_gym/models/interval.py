@@ -126,4 +126,17 @@ def radius_from(iv: Interval, x0: float) -> float:
     return max(abs(iv.hi - x0), abs(x0 - iv.lo))
 
 
-__all__ = ["Interval", "as_interval", "box", "icos", "isin", "isq", "radius_from"]
+def interval_pair(m) -> tuple:
+    """(lo, hi) numpy arrays from a (nested) list of Intervals / floats (vector or matrix)."""
+    import numpy as np
+
+    if m and isinstance(m[0], (list, tuple)):
+        lo = [[v.lo if isinstance(v, Interval) else float(v) for v in row] for row in m]
+        hi = [[v.hi if isinstance(v, Interval) else float(v) for v in row] for row in m]
+    else:
+        lo = [v.lo if isinstance(v, Interval) else float(v) for v in m]
+        hi = [v.hi if isinstance(v, Interval) else float(v) for v in m]
+    return np.array(lo), np.array(hi)
+
+
+__all__ = ["Interval", "as_interval", "box", "icos", "interval_pair", "isin", "isq", "radius_from"]

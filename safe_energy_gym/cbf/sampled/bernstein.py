@@ -1,0 +1,147 @@
+"""Worst case over the scale box through the Bernstein form of the det-scaled face condition.
+
+For a face functional L(u, s) = c^T D(s)^-1 (u - b(s)) + c0 (notes, section 1) and det D(s) > 0 on the box,
+
+    L(u, s) <= thr   <=>   P(u, s) = c^T adj(D(s)) (u - b(s)) - (thr - c0) det D(s) <= 0.          (B1)
+
+P is a polynomial in s of degree <= n in each scale (det D is of degree <= rank D_i <= n in s_i; the
+cofactors of degree <= n - 1, times b affine in s), and **affine in u and in thr**. On a sub-box, P is
+interpolated exactly on a tensor grid of (n + 1)^p points and converted to its Bernstein coefficients
+
+    beta_k(u, thr) = BA_k . u - Ba_k - (thr - c0) Bd_k,                                            (B2)
+
+(BA_k, Ba_k, Bd_k: the Bernstein coefficients of adj(D) c, c^T adj(D) b and det D). Since the Bernstein
+basis is non-negative and sums to one on the box, max_box P <= max_k beta_k: the rows beta_k(u) <= 0
+are a **sufficient** condition for (B1) on the whole sub-box, linear in u, so the admissible torques get
+a polyhedral inner approximation (no sampling, no cutting-plane loop). The vertex coefficients equal P at
+the box corners, so the bound is exact whenever the worst case sits at a corner (the common case, and
+the arm's monotone direction); splitting the box tightens the others (halving the box divides the gap
+by ~4 for smooth P).
+
+The worst-case *value* of L on a sub-box is bounded by c0 + max_k (BA_k . u - Ba_k) / Bd_k when every
+Bd_k > 0 (:func:`max_value`).
+
+Rounding: the grid values use float64 solves and determinants; the rows are tightened by a relative
+1e-9 of their magnitude (this is not an interval-verified computation).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+ROW_SLACK = 1e-9
+
+
+def _to_bernstein_matrix(d: int) -> np.ndarray:
+    """M with Bernstein coefficients = M @ values on the nodes j/d (j = 0..d) of [0, 1]."""
+    t = np.linspace(0.0, 1.0, d + 1)
+    V = np.vander(t, d + 1, increasing=True)
+    T = np.zeros((d + 1, d + 1))
+    for k in range(d + 1):
+        for j in range(k + 1):
+            T[k, j] = math.comb(k, j) / math.comb(d, j)
+    return T @ np.linalg.inv(V)
+
+
+class BernsteinGrid:
+    """Tensor grids and transforms for p scales, per-scale degree d, on the sub-boxes of a split box."""
+
+    def __init__(self, p: int, d: int) -> None:
+        self.p, self.d = p, d
+        self.M = _to_bernstein_matrix(d)
+        t = np.linspace(0.0, 1.0, d + 1)
+        self.nodes = np.array(list(itertools.product(t, repeat=p)))  # (G, p), G = (d + 1)^p
+        self.G = self.nodes.shape[0]
+
+    def points(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Grid points of each sub-box: lo, hi (K, p) -> (K * G, p)."""
+        return (lo[:, None, :] + self.nodes[None, :, :] * (hi - lo)[:, None, :]).reshape(-1, self.p)
+
+    def transform(self, values: np.ndarray, K: int, absolute: bool = False) -> np.ndarray:
+        """Values on the grids (K * G, ...) -> Bernstein coefficients (K * G, ...) per sub-box; with
+        ``absolute`` the transform by |M| (a bound on the coefficients' radii from the values' radii)."""
+        d1, p = self.d + 1, self.p
+        M = np.abs(self.M) if absolute else self.M
+        tail = values.shape[1:]
+        v = values.reshape((K,) + (d1,) * p + tail)
+        for ax in range(p):
+            v = np.moveaxis(np.tensordot(M, v, axes=(1, ax + 1)), 0, ax + 1)
+        return v.reshape((K * self.G,) + tail)
+
+
+def split_box(lo, hi, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The box [lo, hi] (p,) cut into k pieces per scale, geometrically (k^p sub-boxes, each (p,))."""
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    p = lo.shape[0]
+    edges = [np.geomspace(a, b, k + 1) if b > a else np.array([a] * (k + 1)) for a, b in zip(lo, hi, strict=True)]
+    los, his = [], []
+    for idx in itertools.product(range(k), repeat=p):
+        los.append([edges[i][j] for i, j in enumerate(idx)])
+        his.append([edges[i][j + 1] for i, j in enumerate(idx)])
+    return np.array(los), np.array(his)
+
+
+class ScalePartition:
+    """The scale box [lo, hi] (p,) cut into k pieces per scale geometrically: sub-boxes ``lo``, ``hi``
+    (K = k^p, p), the vertex grid ``edges`` and, per sub-box, the flat indices of its 2^p vertices."""
+
+    def __init__(self, lo, hi, k: int) -> None:
+        self.k = k
+        self.lo, self.hi = split_box(lo, hi, k)
+        lo = np.asarray(lo, dtype=float)
+        hi = np.asarray(hi, dtype=float)
+        self.edges = [np.geomspace(a, b, k + 1) if b > a else np.array([a] * (k + 1)) for a, b in zip(lo, hi, strict=True)]
+        p = lo.shape[0]
+        grid = np.meshgrid(*self.edges, indexing="ij")
+        self.vertices = np.stack([g.ravel() for g in grid], axis=1)  # ((k+1)^p, p)
+        corners = list(itertools.product(range(2), repeat=p))
+        idx = []
+        for sub in itertools.product(range(k), repeat=p):
+            idx.append([np.ravel_multi_index(tuple(a + b for a, b in zip(sub, cr, strict=True)), (k + 1,) * p)
+                        for cr in corners])
+        self.vertex_index = np.array(idx)  # (K, 2^p)
+        self.K = self.lo.shape[0]
+
+    def mu0(self, D0, Ds) -> np.ndarray:
+        """lambda_min(D(x0, s)) at every sub-box's vertices, (K, 2^p) (widened by a relative 1e-9)."""
+        lam = np.linalg.eigvalsh(D0 + np.tensordot(self.vertices, Ds, axes=(1, 0)))[:, 0]
+        lam = lam - 1e-9 * np.abs(lam) - 1e-300
+        return lam[self.vertex_index]
+
+
+def face_coefficients(grid: BernsteinGrid, D0, Ds, b0, bs, C, lo, hi):
+    """Bernstein coefficients of adj(D) c_f, c_f^T adj(D) b and det D for faces C (n, F) on sub-boxes lo, hi (K, p).
+
+    Returns BA (K*G, n, F), Ba (K*G, F), Bd (K*G,), and the sub-box index of each row (K*G,).
+    """
+    K = lo.shape[0]
+    S = grid.points(lo, hi)  # (K*G, p)
+    D = D0 + np.tensordot(S, Ds, axes=(1, 0))  # (K*G, n, n)
+    b = b0 + S @ bs  # (K*G, n)
+    det = np.linalg.det(D)
+    Y = np.linalg.solve(D, np.broadcast_to(C, (S.shape[0],) + C.shape))  # (K*G, n, F)
+    A = Y * det[:, None, None]
+    a = np.einsum("gnf,gn->gf", A, b)
+    BA = grid.transform(A, K)
+    Ba = grid.transform(a, K)
+    Bd = grid.transform(det, K)
+    return BA, Ba, Bd, np.repeat(np.arange(K), grid.G), det.min()
+
+
+def max_value(BA_f, Ba_f, Bd, c0: float, u, thr_rows=None) -> float:
+    """Upper bound of max over the sub-boxes of L(u, s) - thr for one face (inf if some Bd_k <= 0);
+    thr_rows: the threshold of each row's sub-box (default 0: the bound of L itself)."""
+    if np.any(Bd <= 0.0):
+        return math.inf
+    num = BA_f @ np.asarray(u, dtype=float) - Ba_f
+    r = num / Bd + c0
+    if thr_rows is not None:
+        r = r - thr_rows
+    return float(r.max() + ROW_SLACK * (abs(r).max() + 1.0))
+
+
+__all__ = ["BernsteinGrid", "ScalePartition", "face_coefficients", "max_value", "split_box"]

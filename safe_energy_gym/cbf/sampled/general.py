@@ -1,0 +1,684 @@
+"""The sampled-data energy barrier for any robot of the model protocol (one filter, every model).
+
+Model (:mod:`safe_energy_gym.models.protocol`): D(q, s) qdd + b(q, qd, s) = u, D and b affine in the
+unknown scales s (a box), kinematics known. Torque held over each tick of length dt (zero-order hold),
+|u_i| <= u_max_i.
+
+**Limits.** Every limit is a face with a functional L = c^T qdd + c0 (notes, section 1):
+- task-box face (PositionLimits, and the spec's workspace): d = sigma (bound - p_k), v = sigma J_k qd,
+  c = sigma J_k^T, c0 = sigma (J_dot qd)_k;
+- joint-limit face (JointLimits): d = sigma (bound - q_j), v = sigma qd_j, c = sigma e_j, c0 = 0;
+- task velocity (VelocityLimit, v = J_k qd <= v_max) and joint velocity (JointVelocityLimits,
+  sigma qd_j <= v_max_j): L is the acceleration of the limited velocity.
+
+**Barrier and one-tick condition** (today's braking barrier, :mod:`safe_energy_gym.cbf.braking`):
+position faces h_s = d - eps_d - v_+^2 / (2 a_b) (S1); with A an upper bound of L over the whole tick,
+the tick is admissible if (S3) (i) d(t) >= eps_d on the tick and (ii) h_s(end) >= (1 - lam_eff) h_s
+(braking.max_face_acceleration gives the largest admissible A = A*). Velocity faces: v + A dt <=
+v + lam_v (v_max - eps_v - v), i.e. A <= lam_v (v_max - eps_v - v) / dt (h_s = v_max - eps_v - v).
+A = max_{s in S} L(u, s; x0) + e, where e bounds the change of L while the state moves during the
+tick (:mod:`.margins`, derived from the model's interval enclosures, (M1)-(M3)).
+
+**Worst case over the scales** (:mod:`.bernstein`): multiplied by det D(s) > 0, "L(u, s) <= A* - e for
+every s" is a polynomial condition in s, affine in u; its Bernstein coefficients on each sub-box of S
+are rows linear in u whose non-positivity is *sufficient* (rigorous, never sampled; exact when the
+worst case is at a corner). The torque is the projection of u_ref onto those rows and the actuator box
+(exact dual active set, :mod:`.qpn`): a certified torque by construction. Faces that cannot bind for
+any torque in the box (|c| abar + |c0| <= A* - e) are skipped.
+
+**certified** (per tick) = the state is inside the safe set (h_s >= 0 for every face) AND the torque
+satisfies every row AND the margins are rigorous (the model implements ``enclose``) AND the reachable
+box converged. Otherwise the tick is recorded uncertified. With no admissible torque, the fallback is
+the candidate (agent torque clipped, zero, each face's brake, the projection's last iterate) with the
+smallest rigorous upper bound of the worst-case violation.
+
+**Braking authority a_b.** Default: *estimated* at construction (:meth:`GeneralSampledFilter._estimate_braking`):
+kappa times the smallest, over sampled states of the position set (with speeds up to what the barrier
+allows) and every position face, of the rigorous worst-case deceleration of that face's brake torque
+minus its drift margin. It is a sampled estimate, not a certified lower bound over the region, and it
+treats faces one at a time; so ``guarantee["certified_config"]`` is False and recursive feasibility
+(an admissible torque exists at every tick from the initial set) is *not proven*: it is measured
+(bench safety: uncertified ticks). What is proven, tick by tick: a certified tick keeps the state in the
+safe set until the next tick for every s in the box (assumptions: the plant follows the model under
+zero-order hold; D_i PSD and s >= 0; the enclosures are rigorous).
+
+No identification: the scale box is never narrowed (optional; none is also rigorous).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...errors import InvalidParameterError
+from ..base import SafetyFilter
+from ..braking import max_face_acceleration
+from ..constraints import JointLimits, JointVelocityLimits, PositionLimits, VelocityLimit
+from ..spec import SafetySpec
+from .bernstein import ROW_SLACK, BernsteinGrid, ScalePartition, face_coefficients, max_value
+from .margins import estimated_enclosure, tick_margins, tick_margins_estimated
+from .qpn import project_polyhedron
+
+POS, VEL = 0, 1
+
+
+def _check(value, name: str, lo: float, hi: float, lo_open: bool = True) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
+    if not ok:
+        lb = "(" if lo_open else "["
+        raise InvalidParameterError(
+            f"GeneralSampledFilter.{name}: got {value!r}; expected a finite number in {lb}{lo:g}, {hi:g}]."
+        )
+    return v
+
+
+class GeneralSampledFilter(SafetyFilter):
+    """Sampled-data filter for any model of the protocol (see the module docstring).
+
+    a_b (m/s^2 or rad/s^2 toward each position face; None: estimated at construction), kappa in (0, 1]:
+    share of the estimated braking authority used; lam in (0, 1], h_smooth (> 0): the decay rate of (S3);
+    eps_d, eps_v (>= 0): margins to the limits; lam_v in (0, 1]: velocity approach rate; splits (>= 1):
+    sub-boxes per scale for the Bernstein rows (None: 2 for p <= 3, else 1); brake_samples (>= 8):
+    states sampled for the a_b estimate; seed: of that sampling.
+    """
+
+    formulation = "sampled"
+
+    def __init__(self, spec: SafetySpec, backend: str = "closed-form", a_b: float | None = None,
+                 kappa: float = 0.8, lam: float = 0.05, h_smooth: float = 0.02, eps_d: float = 1e-4,
+                 eps_v: float = 1e-4, lam_v: float = 0.2, splits: int | None = None, brake_samples: int = 48,
+                 seed: int = 0, margins: str = "estimated", kd: float = 0.5, identify: bool = True,
+                 energy_tol: float = 1e-6) -> None:
+        super().__init__(spec, backend)
+        from ...models.protocol import REQUIRED, check_model
+
+        if not all(hasattr(spec.model, a) for a in REQUIRED):
+            check_model(spec.model)  # raises, naming what is missing
+        self.kappa = _check(kappa, "kappa", 0.0, 1.0)
+        self.lam = _check(lam, "lam", 0.0, 1.0)
+        self.h_smooth = _check(h_smooth, "h_smooth", 0.0, math.inf)
+        self.eps_d = _check(eps_d, "eps_d", 0.0, math.inf, lo_open=False)
+        self.eps_v = _check(eps_v, "eps_v", 0.0, math.inf, lo_open=False)
+        self.lam_v = _check(lam_v, "lam_v", 0.0, 1.0)
+        if margins not in ("rigorous", "estimated"):
+            raise InvalidParameterError(
+                f"GeneralSampledFilter.margins: got {margins!r}; expected 'rigorous' or 'estimated'.")
+        self.margins = margins
+        self.kd = _check(kd, "kd", 0.0, math.inf)
+        self.energy_tol = _check(energy_tol, "energy_tol", 0.0, 1.0, lo_open=False)
+        self.identify = bool(identify) and callable(getattr(spec.model, "potential_basis", None))
+        model = spec.model
+        self.model = model
+        self.p = int(model.n_params)
+        box = spec.scale_box
+        self.s_lo0 = np.array([b[0] for b in box])
+        self.s_hi0 = np.array([b[1] for b in box])
+        self.s_lo, self.s_hi = self.s_lo0.copy(), self.s_hi0.copy()
+        self.s_nom = np.sqrt(self.s_lo * self.s_hi)
+        self.dt = spec.tick_dt
+        self.U = np.array(spec.u_max, dtype=float)
+        self.u_norm = float(np.linalg.norm(self.U))
+        if splits is None:
+            splits = 4 if self.p <= 2 else (2 if self.p == 3 else 1)
+        if isinstance(splits, bool) or not isinstance(splits, (int, np.integer)) or not 1 <= int(splits) <= 8:
+            raise InvalidParameterError(f"GeneralSampledFilter.splits: got {splits!r}; expected an integer in 1..8.")
+        self.splits = int(splits)
+        if isinstance(brake_samples, bool) or not isinstance(brake_samples, (int, np.integer)) or brake_samples < 8:
+            raise InvalidParameterError(
+                f"GeneralSampledFilter.brake_samples: got {brake_samples!r}; expected an integer >= 8.")
+        self.rigorous = callable(getattr(model, "enclose", None))
+        self._enclose = model.enclose if self.rigorous else (
+            lambda a, b, c, d: estimated_enclosure(model, a, b, c, d))
+        self.psd = bool(getattr(model, "psd_basis", False))
+        self.grid = BernsteinGrid(self.p, int(model.n))
+        self._set_box(self.s_lo0, self.s_hi0)
+        self._faces_from_spec(spec)
+        self._box_rows = np.vstack([np.eye(self.n), -np.eye(self.n)])
+        self._box_rhs = np.concatenate([self.U, self.U])
+        self.infeasible = 0
+        self.margin_failures = 0
+        self.psd_checked = self._check_psd(seed)
+        if a_b is None:
+            self.a_b, self.brake_report = self._estimate_braking(brake_samples, seed)
+            self.a_b_source = "estimated"
+        else:
+            self.a_b = _check(a_b, "a_b", 0.0, math.inf)
+            self.brake_report = {}
+            self.a_b_source = "given"
+        self.guarantee = self._guarantee()
+        self.reset()
+        hook = getattr(self, "_check_guarantee_config", None)
+        if callable(hook):
+            hook()
+
+    # ------------------------------------------------------------------ identification
+    def reset(self) -> None:
+        """Forget the episode: the scale box back to the declared one."""
+        self._set_box(self.s_lo0, self.s_hi0)
+        self._prev = None
+        self.identified_ticks = 0
+
+    def _set_box(self, lo, hi) -> None:
+        self.s_lo, self.s_hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+        self.s_nom = np.sqrt(self.s_lo * self.s_hi)
+        self.part = ScalePartition(self.s_lo, self.s_hi, self.splits)
+        self.part_fine = None  # built on the first infeasible tick
+        self._box_vertices = np.array([[self.s_hi[i] if (v >> i) & 1 else self.s_lo[i] for i in range(self.p)]
+                                       for v in range(2 ** self.p)])
+
+    @property
+    def scale_box(self) -> tuple[tuple[float, float], ...]:
+        """The identified scale box (always contains the true scales, see :meth:`_identify`)."""
+        return tuple(zip(self.s_lo.tolist(), self.s_hi.tolist(), strict=True))
+
+    def _energies(self, q, dq, D0, Ds, b0):
+        """(T0 + V0, [T_i + V_i], |b0|): kinetic plus potential energy per unit scale (J) at (q, dq)."""
+        V0, Vs = self.model.potential_basis(q)
+        T = 0.5 * np.einsum("i,pij,j->p", dq, Ds, dq)
+        return 0.5 * float(dq @ D0 @ dq) + float(V0), T + np.asarray(Vs, dtype=float), float(np.abs(b0).max())
+
+    def _identify(self, q1, dq1, E1) -> None:
+        """Energy balance over the last tick (notes, section 4): with the torque u held (zero-order hold),
+        int qd^T u dt = u^T (q1 - q0) exactly, so by Property 1
+
+            sum_i s_i [T_i + V_i]_0^1 = u^T (q1 - q0) - [T0 + V0]_0^1,
+
+        one linear equation in s from the two measured states. Used only when the known bias b0 vanishes at
+        both ends (no unmodelled work from b0; e.g. no viscous damping while moving) and no joint turns more
+        than 0.02 rad in the tick (a plant integrated at the tick rate is accurate to ~1e-8 below that). The slab
+        |a^T s - r| <= tol (|u^T dq| + sum_i s_hi_i |a_i| + |[T0 + V0]|) + 1e-9 J (tol = ``energy_tol``, the
+        assumed per-tick energy error of the plant's integration and measurement) is intersected with the
+        box by interval propagation (each s_i's range from the others'); the box only shrinks and always
+        contains the truth under that assumption. An empty intersection (the measurement left the model)
+        leaves the box unchanged."""
+        q0, dq0, u, E0 = self._prev
+        e00, a0, b0m = E0
+        e01, a1, b1m = E1
+        if b0m > 1e-12 or b1m > 1e-12:
+            return
+        if max(float(np.abs(dq0).max()), float(np.abs(dq1).max())) * self.dt > 0.02:
+            return  # over 0.02 rad per tick a plant simulated at this rate departs from the energy balance
+        a = a1 - a0
+        w = float(u @ (q1 - q0))
+        r = w - (e01 - e00)
+        err = self.energy_tol * (abs(w) + float(np.abs(a) @ self.s_hi) + abs(e01 - e00)) + 1e-9
+        if float(np.abs(a) @ (self.s_hi - self.s_lo)) < 4.0 * err:
+            return  # too little information
+        lo, hi = self.s_lo.copy(), self.s_hi.copy()
+        for i in range(self.p):
+            if abs(a[i]) * (hi[i] - lo[i]) < 1e-3 * err:
+                continue
+            rest_lo = sum(min(a[j] * lo[j], a[j] * hi[j]) for j in range(self.p) if j != i)
+            rest_hi = sum(max(a[j] * lo[j], a[j] * hi[j]) for j in range(self.p) if j != i)
+            x1 = (r - err - rest_hi) / a[i]
+            x2 = (r + err - rest_lo) / a[i]
+            lo[i] = max(lo[i], min(x1, x2))
+            hi[i] = min(hi[i], max(x1, x2))
+        if np.any(lo > hi):
+            return
+        if np.any(lo > self.s_lo * (1.0 + 1e-3)) or np.any(hi < self.s_hi * (1.0 - 1e-3)):
+            self.identified_ticks += 1
+            self._set_box(lo, hi)
+
+    # ------------------------------------------------------------------ setup
+    def _faces_from_spec(self, spec: SafetySpec) -> None:
+        """faces: (kind POS/VEL, task axis k or None, joint j or None, sigma, bound)."""
+        faces = []
+        cons = list(spec.constraints)
+        if spec.workspace is not None and spec.workspace not in cons:
+            cons.append(spec.workspace)
+        for c in cons:
+            if isinstance(c, PositionLimits):
+                for k in range(c.dim):
+                    faces.append((POS, k, None, 1.0, c.upper[k]))
+                    faces.append((POS, k, None, -1.0, c.lower[k]))
+            elif isinstance(c, JointLimits):
+                for j in range(c.dim):
+                    if math.isfinite(c.upper[j]):
+                        faces.append((POS, None, j, 1.0, c.upper[j]))
+                    if math.isfinite(c.lower[j]):
+                        faces.append((POS, None, j, -1.0, c.lower[j]))
+            elif isinstance(c, VelocityLimit):
+                faces.append((VEL, int(c.axis), None, 1.0, float(c.v_max)))
+            elif isinstance(c, JointVelocityLimits):
+                for j, v in enumerate(c.per_joint(self.n)):
+                    if math.isfinite(v):
+                        faces.append((VEL, None, j, 1.0, v))
+                        faces.append((VEL, None, j, -1.0, v))
+        self.faces = faces
+        # spans of the position faces (for the braking estimate's speeds)
+        spans = {}
+        for c in cons:
+            if isinstance(c, PositionLimits):
+                for k in range(c.dim):
+                    spans[("t", k)] = c.upper[k] - c.lower[k]
+            elif isinstance(c, JointLimits):
+                for j in range(c.dim):
+                    spans[("j", j)] = c.upper[j] - c.lower[j]
+        self._spans = spans
+        self._cons = cons
+
+    def _check_psd(self, seed: int) -> bool:
+        """D_i >= 0 (needed by the margins): structural if the model says so, else checked on 64 random
+        configurations (an estimate)."""
+        if self.psd:
+            return True
+        rng = np.random.default_rng(seed + 17)
+        for _ in range(64):
+            q = rng.uniform(-math.pi, math.pi, self.n)
+            _, Ds = self.model.inertia_basis(q)
+            if any(np.linalg.eigvalsh(0.5 * (np.asarray(D) + np.asarray(D).T))[0] < -1e-12 for D in Ds):
+                return False
+        return True
+
+    # ------------------------------------------------------------------ per-tick terms
+    def _terms(self, q: np.ndarray, dq: np.ndarray):
+        m = self.model
+        D0, Ds = m.inertia_basis(q)
+        b0, bs = m.bias_basis(q, dq)
+        D0 = np.asarray(D0, dtype=float)
+        Ds = np.asarray(Ds, dtype=float)
+        b0 = np.asarray(b0, dtype=float)
+        bs = np.asarray(bs, dtype=float)
+        p = np.asarray(m.task_point(q), dtype=float)
+        J = np.asarray(m.task_jacobian(q), dtype=float)
+        jd = np.asarray(m.task_jdot_qdot(q, dq), dtype=float)
+        return D0, Ds, b0, bs, p, J, jd
+
+    def _face_data(self, q, dq, p, J, jd, a_b: float):
+        """Per face: (c (n,), c0, A* (the largest admissible worst-case L over the tick), h_s, task axis)."""
+        out = []
+        n = self.n
+        for kind, k, j, sig, bound in self.faces:
+            if k is not None:
+                c = sig * J[k]
+                c0 = sig * jd[k]
+                v = sig * float(J[k] @ dq)
+                pos = p[k]
+            else:
+                c = np.zeros(n)
+                c[j] = sig
+                c0 = 0.0
+                v = sig * dq[j]
+                pos = q[j]
+            if kind == POS:
+                d = sig * (bound - pos)
+                h = d - self.eps_d - (v * v / (2.0 * a_b) if v > 0.0 else 0.0)
+                a_star = max_face_acceleration(d, v, self.dt, a_b, self.eps_d, self.lam, self.h_smooth)
+            else:
+                h = bound - self.eps_v - v
+                a_star = self.lam_v * h / self.dt if h > 0.0 else h / self.dt
+            out.append((c, c0, a_star, h, k))
+        return out
+
+    def _fine_splits(self) -> int:
+        return 2 * self.splits if self.p <= 2 else self.splits + 1
+
+    def _margins(self, qa, dqa, terms, part):
+        D0, Ds = terms[0], terms[1]
+        if self.margins == "estimated":
+            return tick_margins_estimated(terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm)
+        return tick_margins(qa, dqa, terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm, self.dt, self._enclose)
+
+    def _threshold(self, marg, c_norm: float, c0: float, k, speed: float, a_star: float):
+        """Per sub-box threshold thr_B on max_s L(u, s; x0) so that L stays <= A* over the tick.
+
+        ``margins="rigorous"``: thr_B = A* - e_B with e_B of (M3) (:mod:`.margins`).
+        ``margins="estimated"``: the change of L over the tick is *assumed* to be at most
+        kappa_B |L(x0)| + e0_B, with kappa_B = kd dtheta_B, dtheta_B = |qd| dt + abar_B dt^2 / 2 (the angle, rad,
+        moved in the tick) and e0_B = kappa_B (|c0| + |c| g_B), g_B = max over the sub-box's vertices of
+        |b(x0, s)| / lambda_min(D(x0, s)); then L(x0) <= (A* - e0_B) / (1 + kappa_B) (A* >= e0_B) or
+        (A* - e0_B) / (1 - kappa_B) (otherwise) suffices (kappa_B < 1). Relative to L at the same scales, so
+        light and heavy corners of a sub-box are not mixed up. Returns (thr (K,), |L| bound (K,))."""
+        S = c_norm * marg.abar + abs(c0)
+        if self.margins == "rigorous":
+            return a_star - marg.face_drift(c_norm, k), S
+        dth = speed * self.dt + 0.5 * marg.abar * self.dt * self.dt
+        kap = np.minimum(self.kd * dth, 0.9)
+        e0 = kap * (abs(c0) + c_norm * marg.gbias)
+        num = a_star - e0
+        thr = np.where(num >= 0.0, num / (1.0 + kap), num / (1.0 - kap))
+        thr = np.where(marg.ok & (self.kd * dth < 0.9), thr, -np.inf)
+        return thr, S
+
+    def _active(self, data, marg, speed: float):
+        """Faces that may bind: (c, c0, threshold per sub-box (K,), task axis). A face cannot bind if for every
+        sub-box the bound |c| abar + |c0| of |L| is below its threshold."""
+        active = []
+        ok = bool(marg.ok.all())
+        for c, c0, a_star, _h, k in data:
+            cn = float(np.linalg.norm(c))
+            thr, S = self._threshold(marg, cn, c0, k, speed, a_star)
+            if ok and np.all(S <= thr):
+                continue
+            active.append((c, c0, thr, k))
+        return active, ok
+
+    def _coefficients(self, x0_terms, faces, part):
+        """Bernstein data (B2) of the faces' det-scaled conditions at x0 on every sub-box of ``part``:
+        (BA (R, F, n), Ba (R, F), Bd (R,), sub-box of each row (R,), min det on the grid)."""
+        D0, Ds, b0, bs = x0_terms
+        C = np.stack([f[0] for f in faces], axis=1)  # (n, F)
+        return face_coefficients(self.grid, D0, Ds, b0, bs, C, part.lo, part.hi)
+
+    def _rows(self, coeffs, faces):
+        """Rows G u <= h (normalised), the sufficient conditions beta_k(u) <= 0 of (B2) with each row's
+        sub-box threshold; redundant rows (true for every torque of the box) are dropped."""
+        BA, Ba, Bd, sub, _ = coeffs
+        rows, rhs = [], []
+        for fi, (_c, c0, thr, _k) in enumerate(faces):
+            A = BA[:, :, fi]
+            t = thr[sub] - c0
+            r = Ba[:, fi] + t * Bd
+            mag = np.abs(A) @ self.U + np.abs(Ba[:, fi]) + np.abs(t) * np.abs(Bd)
+            r = r - ROW_SLACK * mag - 1e-300
+            keep = np.abs(A) @ self.U > r
+            if not keep.any():
+                continue
+            A, r = A[keep], r[keep]
+            nrm = np.linalg.norm(A, axis=1)
+            ok = nrm > 0.0
+            rows.append(A[ok] / nrm[ok, None])
+            rhs.append(r[ok] / nrm[ok] - 2e-9)
+            if not ok.all():  # 0 <= negative: the set is empty
+                rows.append(np.zeros((1, self.n)))
+                rhs.append(np.array([-1.0]))
+        if not rows:
+            return np.zeros((0, self.n)), np.zeros(0)
+        return np.vstack(rows), np.concatenate(rhs)
+
+    def _solve(self, ur, qa, dqa, terms, data, part):
+        """(status, u, coeffs, faces): status 'free' (no face can bind), 'ok' or 'infeasible'."""
+        D0, Ds, b0, bs = terms[:4]
+        marg = self._margins(qa, dqa, terms, part)
+        active, ok = self._active(data, marg, float(np.linalg.norm(dqa)))
+        if not ok:
+            self.margin_failures += 1
+        if not active:
+            return "free", None, None, active
+        coeffs = self._coefficients((D0, Ds, b0, bs), active, part)
+        if not ok or coeffs[4] <= 0.0 or not all(np.all(np.isfinite(f[2])) for f in active):
+            return "infeasible", None, coeffs, active
+        G, h = self._rows(coeffs, active)
+        u, feasible = project_polyhedron(ur, np.vstack([G, self._box_rows]), np.concatenate([h, self._box_rhs]),
+                                         tol=5e-10)
+        if feasible:
+            # the rows were tightened by 2e-9 (normalised): the solver's tolerance and the clip to the box
+            # (each <= 5e-10 per unit normal) stay inside that back-off
+            u = np.minimum(np.maximum(u, -self.U), self.U)
+            feasible = bool(np.all(G @ u <= h + 1.5e-9))
+        return ("ok" if feasible else "infeasible"), u, coeffs, active
+
+    # ------------------------------------------------------------------ the filter
+    def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
+        qa = np.asarray(q, dtype=float)
+        dqa = np.asarray(dq, dtype=float)
+        ur = np.asarray(u_ref, dtype=float)
+        U = self.U
+        u_clip = np.minimum(np.maximum(ur, -U), U)
+        D0, Ds, b0, bs, p, J, jd = self._terms(qa, dqa)
+        E = None
+        if self.identify:
+            E = self._energies(qa, dqa, D0, Ds, b0)
+            if self._prev is not None:
+                self._identify(qa, dqa, E)
+        self._tick_state = (qa, dqa, E)
+        terms = (D0, Ds, b0, bs, J, jd)
+        data = self._face_data(qa, dqa, p, J, jd, self.a_b)
+        in_set = all(h >= 0.0 for _, _, _, h, _ in data)
+        status, u, coeffs, active = self._solve(ur, qa, dqa, terms, data, self.part)
+        if status == "infeasible":
+            # refine the scale box once (k -> 2k pieces per scale) and try again
+            if self.part_fine is None:
+                self.part_fine = ScalePartition(self.s_lo, self.s_hi, self._fine_splits())
+            status2, u2, coeffs2, active2 = self._solve(ur, qa, dqa, terms, data, self.part_fine)
+            if status2 != "infeasible" or (coeffs2 is not None and coeffs is None):
+                status, u, coeffs, active = status2, u2, coeffs2, active2
+        if status == "free":
+            return self._finish(u_ref, u_clip, in_set and self.rigorous, dqa)
+        if status == "ok":
+            return self._finish(u_ref, u, in_set and self.rigorous, dqa)
+        self.infeasible += 1
+        u = self._fallback(u_clip, u if u is not None else u_clip, (D0, Ds, b0, bs), active, coeffs)
+        return self._finish(u_ref, u, False, dqa)
+
+    def _finish(self, u_ref, u, certified: bool, dq) -> tuple[float, ...]:
+        out = tuple(float(v) for v in u)
+        rec = self._record(u_ref, out, bool(certified), False, dq) if _RECORD_TAKES_DQ else \
+            self._record(u_ref, out, bool(certified), False)
+        final = rec if rec is not None else out
+        if self.identify:
+            qa, dqa, E = self._tick_state
+            self._prev = (qa, dqa, np.asarray(final, dtype=float), E)
+        return final
+
+    def _brakes(self, x0_terms, c) -> list:
+        """Brake candidates for a face c: -u_max sign(D(s)^-1 c) at the nominal scales and at every vertex of
+        the scale box (each minimises c^T D(s)^-1 u over the torque box at that s), and the largest torque
+        of the box along -c."""
+        D0, Ds = x0_terms[0], x0_terms[1]
+        S = np.vstack([self.s_nom[None, :], self._box_vertices])
+        Y = np.linalg.solve(D0 + np.tensordot(S, Ds, axes=(1, 0)), np.broadcast_to(c, (S.shape[0], self.n))[:, :, None])
+        out = list(np.unique(-self.U * np.sign(Y[:, :, 0]), axis=0))
+        nz = np.abs(c) > 0.0
+        if nz.any():  # torque along -c: c^T D(s)^-1 c > 0 decelerates for every s
+            out.append(-c * float(np.min(self.U[nz] / np.abs(c[nz]))))
+        return out
+
+    def _robust_brake(self, coeffs, face):
+        """argmin over the torque box of the Bernstein bound of max_s L(u, s) for one face: the LP
+        min thr s.t. BA_k u - Bd_k thr <= Ba_k - c0 Bd_k (all rows k), solved by OSQP (an estimate's helper:
+        the returned torque is then checked with the rigorous bound)."""
+        import osqp
+        from scipy import sparse
+
+        BA, Ba, Bd, sub, _ = coeffs
+        c0 = face[0][1]
+        e = -face[0][2][sub]  # the margin per row: L + e <= thr
+        A_rows = np.hstack([BA[:, :, 0], -Bd[:, None]])
+        ub = Ba[:, 0] - c0 * Bd - e * Bd
+        n = self.n
+        A = sparse.csc_matrix(np.vstack([A_rows, np.hstack([np.eye(n), np.zeros((n, 1))])]))
+        lo = np.concatenate([np.full(A_rows.shape[0], -np.inf), -self.U])
+        hi = np.concatenate([ub, self.U])
+        scale = float(np.abs(Bd).max()) or 1.0
+        P = sparse.csc_matrix(np.diag([1e-9] * n + [1e-9]))
+        qv = np.zeros(n + 1)
+        qv[-1] = scale
+        solver = osqp.OSQP()
+        solver.setup(P, qv, A, lo, hi, verbose=False, eps_abs=1e-7, eps_rel=1e-7, max_iter=20000, polish=True)
+        res = solver.solve()
+        if res.x is None or not np.all(np.isfinite(res.x[:n])):
+            return None
+        return np.clip(res.x[:n], -self.U, self.U)
+
+    def _violation(self, u, coeffs, faces) -> float:
+        """Rigorous upper bound (from the Bernstein coefficients, :func:`.bernstein.max_value`) of the
+        worst-case violation max over faces and scales of L(u, s) - threshold, in acceleration units."""
+        if coeffs is None:
+            return math.inf
+        BA, Ba, Bd, sub, _ = coeffs
+        worst = -math.inf
+        for fi, (_c, c0, thr, _k) in enumerate(faces):
+            worst = max(worst, max_value(BA[:, :, fi], Ba[:, fi], Bd, c0, u, thr[sub]))
+        return worst
+
+    def _fallback(self, u_clip, u_last, x0_terms, faces, coeffs) -> np.ndarray:
+        """No admissible torque: the candidate (agent torque clipped, zero, the projection's last iterate,
+        each face's brake) with the smallest bound of the worst-case violation."""
+        U = self.U
+        cands = [u_clip, np.zeros(self.n), np.minimum(np.maximum(np.asarray(u_last, float), -U), U)]
+        for f in faces:
+            cands += self._brakes(x0_terms, f[0])
+        best, best_v = cands[0], math.inf
+        for u in cands:
+            v = self._violation(u, coeffs, faces)
+            if v < best_v:
+                best, best_v = u, v
+        return best
+
+    # ------------------------------------------------------------------ braking authority (estimate)
+    def _sample_state(self, rng, speed_cap: float | None):
+        n = self.n
+        lo = np.full(n, -math.pi)
+        hi = np.full(n, math.pi)
+        for c in self._cons:
+            if isinstance(c, JointLimits):
+                lo = np.maximum(lo, np.where(np.isfinite(c.lower), c.lower, -math.pi))
+                hi = np.minimum(hi, np.where(np.isfinite(c.upper), c.upper, math.pi))
+        for _ in range(400):
+            q = rng.uniform(lo, hi)
+            pt = np.asarray(self.model.task_point(q), dtype=float)
+            if all(not isinstance(c, PositionLimits) or all(a < x < b for a, x, b in zip(c.lower, pt, c.upper, strict=True))
+                   for c in self._cons):
+                break
+        else:
+            return None
+        if speed_cap is None:
+            return q, np.zeros(n)
+        d = rng.normal(size=n)
+        d /= np.linalg.norm(d)
+        J = np.asarray(self.model.task_jacobian(q), dtype=float)
+        gain = max(float(np.linalg.norm(J @ d)), 1.0)  # task speed per unit joint speed (>= joint speed)
+        return q, d * rng.uniform(0.0, 1.0) * speed_cap / gain
+
+    def _estimate_braking(self, samples: int, seed: int):
+        """kappa x min over sampled states and position faces of the worst-case brake deceleration minus
+        the drift margin (rigorous per sampled state; the minimum over the region is *estimated*)."""
+        rng = np.random.default_rng(seed)
+        pos = [i for i, f in enumerate(self.faces) if f[0] == POS]
+        vel = [i for i, f in enumerate(self.faces) if f[0] == VEL]
+        report = {"samples": 0, "min_deceleration": math.inf, "velocity_margin": math.inf}
+        span = max(self._spans.values()) if self._spans else 1.0
+        a_cur = None
+        for rnd in range(2):
+            cap = None if rnd == 0 else math.sqrt(2.0 * a_cur * span)
+            for _ in range(samples // 2):
+                st = self._sample_state(rng, cap)
+                if st is None:
+                    continue
+                q, dq = st
+                D0, Ds, b0, bs, p, J, jd = self._terms(q, dq)
+                terms = (D0, Ds, b0, bs, J, jd)
+                marg = self._margins(q, dq, terms, self.part)
+                data = self._face_data(q, dq, p, J, jd, 1.0)
+                report["samples"] += 1
+                if not marg.ok.all():
+                    report["min_deceleration"] = -math.inf
+                    continue
+                speed = float(np.linalg.norm(dq))
+                for i in pos + vel:
+                    c, c0, _, _, k = data[i]
+                    # worst-case L of the face's brake over the tick (+ margin) = the violation of A* = 0
+                    face = [(c, c0, self._threshold(marg, float(np.linalg.norm(c)), c0, k, speed, 0.0)[0], k)]
+                    coeffs = self._coefficients((D0, Ds, b0, bs), face, self.part)
+                    cands = self._brakes((D0, Ds), c)
+                    best = min(self._violation(u, coeffs, face) for u in cands)
+                    if best > -1.0:  # the simple brakes do not decelerate well: the best robust torque (LP)
+                        u_lp = self._robust_brake(coeffs, face)
+                        if u_lp is not None:
+                            best = min(best, self._violation(u_lp, coeffs, face))
+                    decel = -best
+                    key = "min_deceleration" if i in pos else "velocity_margin"
+                    report[key] = min(report[key], decel)
+            a_cur = self.kappa * report["min_deceleration"] if pos else 1.0
+            if not a_cur > 0.0:
+                break
+        a_b = a_cur if (a_cur is not None and a_cur > 0.0) else 1e-3
+        report["a_b"] = a_b
+        return a_b, report
+
+    # ------------------------------------------------------------------ guarantee
+    def _guarantee(self) -> dict:
+        rep = self.brake_report
+        pos = any(f[0] == POS for f in self.faces)
+        vel = any(f[0] == VEL for f in self.faces)
+        conds = {
+            "worst_case_over_scales": {
+                "holds": True,
+                "why": "Bernstein rows of the det-scaled face condition on every sub-box of the scale box "
+                       f"({self.splits}^{self.p} sub-boxes, refined to {self._fine_splits()}^{self.p} when infeasible, degree {self.n} per scale): a sufficient, rigorous "
+                       "condition, exact at the box corners, never sampled (float64 rounding covered by a "
+                       "relative 1e-9 tightening, not interval-verified)",
+            },
+            "inertia_basis_psd": {
+                "holds": bool(self.psd_checked),
+                "why": ("declared structurally by the model (psd_basis)" if self.psd else
+                        "checked numerically on 64 random configurations (an estimate)")
+                if self.psd_checked else "some D_i has a negative eigenvalue: the margins' bound lambda_min(D) is invalid",
+            },
+            "within_tick_drift": {
+                "holds": self.rigorous,
+                "why": "derived from the model's interval enclosures over the tick's reachable state box (M1)-(M3)"
+                       if self.rigorous else
+                       "the model has no enclose(): the drift margin is ESTIMATED from the functions at 2n+1 "
+                       "points of the reachable box (radius doubled); no tick is certified",
+            },
+            "identification": {"holds": True, "why": (
+                "energy balance over each tick (exact under zero-order hold for the conservative part, notes "
+                f"section 4), slab widened by energy_tol = {self.energy_tol:g} relative (assumed bound on the "
+                "plant's per-tick energy error) and used only where the known bias b0 vanishes: contains the "
+                "truth under that assumption") if self.identify else
+                "none: the scale box is never narrowed (trivially contains the truth)"},
+            "braking_authority": {
+                "holds": False,
+                "why": (f"a_b = {self.a_b:.4g} {self.a_b_source}: " + (
+                    f"kappa = {self.kappa} x the smallest worst-case brake deceleration (minus drift) over "
+                    f"{rep.get('samples', 0)} sampled states and each position face (min "
+                    f"{rep.get('min_deceleration', math.nan):.4g}); a sampled estimate, not a certified lower "
+                    "bound over the region the barrier allows" if self.a_b_source == "estimated" else
+                    "chosen by the caller, not checked")) if pos else "no position face: not needed",
+            },
+            "velocity_braking": {
+                "holds": False,
+                "why": (f"sampled estimate of the velocity faces' brake margin: {rep.get('velocity_margin', math.nan):.4g} "
+                        "(> 0 needed); not proven") if vel else "no velocity face: not needed",
+            },
+            "recursive_feasibility": {
+                "holds": False,
+                "why": "not proven: faces are braked one at a time in the a_b estimate (several faces active at "
+                       "once, e.g. a box corner or joint limit + task face, are not covered) and braking one face "
+                       "is not shown to respect the opposite one; measured instead (bench safety: uncertified ticks)",
+            },
+        }
+        if not vel:
+            conds["velocity_braking"]["holds"] = True
+        if not pos:
+            conds["braking_authority"]["holds"] = True
+        certified = all(c["holds"] for c in conds.values())
+        failing = [k for k, c in conds.items() if not c["holds"]]
+        return {
+            "certified_config": certified,
+            "reason": "all conditions proven" if certified else "not proven: " + ", ".join(failing) + (
+                " (each certified tick is still proven safe" + ("" if self.rigorous else ": none is, see within_tick_drift")
+                + ")"),
+            "conditions": conds,
+            "per_tick_certificate": "a certified tick starts in the safe set (h_s >= 0 for every face) and its torque "
+                                    "keeps every face's one-tick condition for every scale in the box",
+            "a_b": self.a_b,
+            "tick_dt": self.dt,
+            "u_max": tuple(self.U.tolist()),
+            "scale_box": tuple(zip(self.s_lo.tolist(), self.s_hi.tolist(), strict=True)),
+            "initial_set": "position faces: v toward the face <= sqrt(2 a_b (d - eps_d)); velocity faces: "
+                           "v <= v_max - eps_v",
+            "assumptions": "plant = the model under zero-order hold; D_i PSD, scales > 0; enclosures rigorous",
+        }
+
+
+def _record_takes_dq() -> bool:
+    import inspect
+
+    try:
+        return "dq" in inspect.signature(SafetyFilter._record).parameters
+    except (TypeError, ValueError):  # pragma: no cover
+        return False
+
+
+_RECORD_TAKES_DQ = _record_takes_dq()
+
+__all__ = ["GeneralSampledFilter"]
