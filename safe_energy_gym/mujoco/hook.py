@@ -52,31 +52,33 @@ KINDS = ("contact", "limit", "equality", "friction", "unstable")
 
 
 def _constraint_h(robot, constraints):
-    """h(q, dq) -> min over constraints (signed distance to the nearest face, or v_max - v)."""
-    pos = [c for c in constraints if isinstance(c, PositionLimits)]
-    jl = [c for c in constraints if isinstance(c, JointLimits)]
-    vl = [c for c in constraints if isinstance(c, VelocityLimit)]
-    jv = [c for c in constraints if isinstance(c, JointVelocityLimits)]
-    plo = [np.array(c.lower) for c in pos]
-    phi = [np.array(c.upper) for c in pos]
-    jlo = [np.array(c.lower) for c in jl]
-    jhi = [np.array(c.upper) for c in jl]
-    jvm = [np.array(c.per_joint(robot.n)) for c in jv]
+    """h(q, dq) -> min over constraints (signed distance to the nearest face, or v_max - v); plain floats on
+    the hot path (it runs after every physics step)."""
+    boxes = [(c.lower, c.upper) for c in constraints if isinstance(c, PositionLimits)]
+    vel = [(int(c.axis), float(c.v_max)) for c in constraints if isinstance(c, VelocityLimit)]
+    joint = [(j, lo, hi) for c in constraints if isinstance(c, JointLimits)
+             for j, (lo, hi) in enumerate(zip(c.lower, c.upper, strict=True))]
+    jvel = [(j, v) for c in constraints if isinstance(c, JointVelocityLimits)
+            for j, v in enumerate(c.per_joint(robot.n)) if math.isfinite(v)]
+    task = bool(boxes or vel)
 
     def h(q, dq) -> float:
         out = math.inf
-        if pos or vl:
-            p = robot.task_point(q)
-            for lo, hi in zip(plo, phi, strict=True):
-                out = min(out, float(np.min(hi - p)), float(np.min(p - lo)))
-            if vl:
-                v = robot.task_jacobian(q) @ dq
-                for c in vl:
-                    out = min(out, float(c.v_max) - float(v[int(c.axis)]))
-        for lo, hi in zip(jlo, jhi, strict=True):
-            out = min(out, float(np.min(hi - q)), float(np.min(q - lo)))
-        for vm in jvm:
-            out = min(out, float(np.min(vm - np.abs(dq))))
+        if task:
+            p = robot.task_point(q).tolist()
+            for lo, hi in boxes:
+                for x, a, b in zip(p, lo, hi, strict=True):
+                    out = min(out, b - x, x - a)
+            if vel:
+                v = (robot.task_jacobian(q) @ dq).tolist()
+                for axis, vmax in vel:
+                    out = min(out, vmax - v[axis])
+        if joint or jvel:
+            ql, dql = q.tolist(), dq.tolist()
+            for j, lo, hi in joint:
+                out = min(out, hi - ql[j], ql[j] - lo)
+            for j, vmax in jvel:
+                out = min(out, vmax - abs(dql[j]))
         return out
 
     return h
@@ -112,9 +114,9 @@ class MujocoHook:
         self._h = _constraint_h(robot, spec.constraints)
         lim = [(j, a) for j, a in zip(robot.joint_ids, robot.qpos_adr, strict=True) if m.jnt_limited[j]]
         self._lim_adr = np.array([a for _, a in lim], dtype=int)
-        self._lim_lo = np.array([m.jnt_range[j, 0] for j, _ in lim], dtype=float)
-        self._lim_hi = np.array([m.jnt_range[j, 1] for j, _ in lim], dtype=float)
-        self._lim_margin = np.array([m.jnt_margin[j] for j, _ in lim], dtype=float)
+        # a robot joint at (or within MuJoCo's margin of) its range: the limit constraint is active
+        self._lims = [(float(m.jnt_range[j, 0] + m.jnt_margin[j]), float(m.jnt_range[j, 1] - m.jnt_margin[j]))
+                      for j, _ in lim]
         self.filter = None
         self._tick = None
         self.total_unmodelled = dict.fromkeys(KINDS, 0)
@@ -150,7 +152,7 @@ class MujocoHook:
     def _unmodelled(self, d) -> tuple[str, ...]:
         """Kinds of constraint force that acted on a robot dof in the step just taken (+ a limit reached)."""
         kinds = ()
-        if d.nefc and np.any(d.qfrc_constraint[self.dadr] != 0.0):
+        if d.nefc and any(f != 0.0 for f in d.qfrc_constraint[self.dadr].tolist()):
             force = np.asarray(d.efc_force)
             types = np.asarray(d.efc_type)[force != 0.0]
             kinds = tuple(sorted({_EFC_KIND.get(int(t), "contact") for t in types})) or ("contact",)
@@ -159,9 +161,9 @@ class MujocoHook:
         if self._pending and "limit" not in kinds:
             kinds = (*kinds, "limit")
         self._pending = False
-        if self._lim_adr.size:
-            qa = d.qpos[self._lim_adr]
-            self._pending = bool(np.any(qa <= self._lim_lo + self._lim_margin) or np.any(qa >= self._lim_hi - self._lim_margin))
+        if self._lims:
+            qa = d.qpos[self._lim_adr].tolist()
+            self._pending = any(x <= lo or x >= hi for x, (lo, hi) in zip(qa, self._lims, strict=True))
         return kinds
 
     def do_simulation(self, ctrl, n_frames) -> None:
