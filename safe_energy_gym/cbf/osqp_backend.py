@@ -92,6 +92,19 @@ class OSQPProjector:
         core = getattr(self.solver, "_solver", None)
         self._core = core if all(hasattr(core, a) for a in ("update_data_vec", "update_data_mat", "solve")) else None
 
+    def __getstate__(self) -> dict:
+        """Pickle / deepcopy without the OSQP extension objects (they cannot be pickled): the copy sets
+        its solver up afresh, as after :meth:`reset_warm_start`."""
+        state = self.__dict__.copy()
+        for key in ("solver", "_core", "_sink"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._sink = io.StringIO()
+        self._setup()
+
     def reset_warm_start(self) -> None:
         """Set the solver up afresh (no warm start, initial rho): the next solves are bit-for-bit those of a
         new projector, so an episode after ``reset(seed=s)`` does not depend on the previous one."""

@@ -156,3 +156,15 @@ def test_property_tests_are_derandomized_by_default():
 
     if os.environ.get("HYPOTHESIS_PROFILE", "deterministic") == "deterministic":
         assert settings().derandomize and settings().database is None
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_a_wrapped_env_with_the_osqp_backend_survives_pickle_and_deepcopy_after_solving(env_id, formulation):
+    import copy
+    import pickle
+
+    env = _wrapped(env_id, formulation=formulation, backend="osqp")
+    first = _episode(env, Outward(), 5, seed=2)
+    for clone in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        assert _episode(clone, Outward(), 5, seed=2) == first
