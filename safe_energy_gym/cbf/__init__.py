@@ -22,7 +22,7 @@ from .clf import (
     pd_clf_value,
     solve_mfqp,
 )
-from .constraints import PositionLimits, VelocityLimit
+from .constraints import JointLimits, JointVelocityLimits, PositionLimits, VelocityLimit
 from .osqp_backend import OSQPProjector
 from .paper_filter import PAPER_C, PaperFilter, default_bounds
 from .position import (
@@ -96,6 +96,8 @@ __all__ = [
     "FORMULATIONS",
     "PAPER_C",
     "FilterStats",
+    "JointLimits",
+    "JointVelocityLimits",
     "MFQPSolution",
     "ModelBasedFilter",
     "OSQPProjector",
