@@ -440,9 +440,9 @@ class GeneralSampledFilter(SafetyFilter):
             if status2 != "infeasible" or (coeffs2 is not None and coeffs is None):
                 status, u, coeffs, active = status2, u2, coeffs2, active2
         if status == "free":
-            return self._finish(u_ref, u_clip, in_set and self.rigorous, dqa)
+            return self._finish(u_ref, u_clip, in_set, dqa)
         if status == "ok":
-            return self._finish(u_ref, u, in_set and self.rigorous, dqa)
+            return self._finish(u_ref, u, in_set, dqa)
         self.infeasible += 1
         u = self._fallback(u_clip, u if u is not None else u_clip, (D0, Ds, b0, bs), active, coeffs)
         return self._finish(u_ref, u, False, dqa)
@@ -548,14 +548,19 @@ class GeneralSampledFilter(SafetyFilter):
         return q, d * rng.uniform(0.0, 1.0) * speed_cap / gain
 
     def _estimate_braking(self, samples: int, seed: int):
-        """kappa x min over sampled states and position faces of the worst-case brake deceleration minus
-        the drift margin (rigorous per sampled state; the minimum over the region is *estimated*)."""
+        """a_b = kappa x the smallest positive value, over sampled states of the position set (round 1 at rest,
+        round 2 with speeds up to sqrt(2 a_b span)), of the worst-case brake deceleration (minus the margin) of
+        the worst position face: rigorous per sampled state and face (Bernstein bound of the best brake found),
+        *estimated* over the region (a sample; faces one at a time). States with no braking authority at all
+        (no a_b helps there) are excluded and their share reported with the overall minimum."""
         rng = np.random.default_rng(seed)
         pos = [i for i, f in enumerate(self.faces) if f[0] == POS]
         vel = [i for i, f in enumerate(self.faces) if f[0] == VEL]
-        report = {"samples": 0, "min_deceleration": math.inf, "velocity_margin": math.inf}
+        report = {"samples": 0, "min_deceleration": math.inf, "velocity_margin": math.inf,
+                  "no_braking_share": 0.0}
         span = max(self._spans.values()) if self._spans else 1.0
         a_cur = None
+        per_state: list[float] = []
         for rnd in range(2):
             cap = None if rnd == 0 else math.sqrt(2.0 * a_cur * span)
             for _ in range(samples // 2):
@@ -569,24 +574,35 @@ class GeneralSampledFilter(SafetyFilter):
                 data = self._face_data(q, dq, p, J, jd, 1.0)
                 report["samples"] += 1
                 if not marg.ok.all():
-                    report["min_deceleration"] = -math.inf
+                    per_state.append(-math.inf)
                     continue
                 speed = float(np.linalg.norm(dq))
+                worst_here = math.inf
                 for i in pos + vel:
                     c, c0, _, _, k = data[i]
                     # worst-case L of the face's brake over the tick (+ margin) = the violation of A* = 0
                     face = [(c, c0, self._threshold(marg, float(np.linalg.norm(c)), c0, k, speed, 0.0)[0], k)]
                     coeffs = self._coefficients((D0, Ds, b0, bs), face, self.part)
-                    cands = self._brakes((D0, Ds), c)
-                    best = min(self._violation(u, coeffs, face) for u in cands)
+                    best = min(self._violation(u, coeffs, face) for u in self._brakes((D0, Ds), c))
                     if best > -1.0:  # the simple brakes do not decelerate well: the best robust torque (LP)
                         u_lp = self._robust_brake(coeffs, face)
                         if u_lp is not None:
                             best = min(best, self._violation(u_lp, coeffs, face))
                     decel = -best
-                    key = "min_deceleration" if i in pos else "velocity_margin"
-                    report[key] = min(report[key], decel)
-            a_cur = self.kappa * report["min_deceleration"] if pos else 1.0
+                    if i in pos:
+                        worst_here = min(worst_here, decel)
+                    else:
+                        report["velocity_margin"] = min(report["velocity_margin"], decel)
+                if pos:
+                    per_state.append(worst_here)
+            if not pos:
+                a_cur = 1.0
+                break
+            arr = np.array(per_state)
+            report["min_deceleration"] = float(arr.min()) if arr.size else math.inf
+            report["no_braking_share"] = float(np.mean(arr <= 0.0)) if arr.size else 0.0
+            good = arr[arr > 0.0]
+            a_cur = self.kappa * float(good.min()) if good.size else 0.0
             if not a_cur > 0.0:
                 break
         a_b = a_cur if (a_cur is not None and a_cur > 0.0) else 1e-3
@@ -613,11 +629,16 @@ class GeneralSampledFilter(SafetyFilter):
                 if self.psd_checked else "some D_i has a negative eigenvalue: the margins' bound lambda_min(D) is invalid",
             },
             "within_tick_drift": {
-                "holds": self.rigorous,
-                "why": "derived from the model's interval enclosures over the tick's reachable state box (M1)-(M3)"
-                       if self.rigorous else
-                       "the model has no enclose(): the drift margin is ESTIMATED from the functions at 2n+1 "
-                       "points of the reachable box (radius doubled); no tick is certified",
+                "holds": self.rigorous and self.margins == "rigorous",
+                "why": ("derived from the model's interval enclosures over the tick's reachable state box (M1)-(M3)"
+                        if self.rigorous else
+                        "margins='rigorous' but the model has no enclose(): the enclosure is ESTIMATED from the "
+                        "functions at 2n+1 points of the reachable box (radius doubled)")
+                if self.margins == "rigorous" else
+                (f"ESTIMATED (margins='estimated', the default): L is assumed to change within a tick by at most "
+                 f"kd dtheta |L| + kd dtheta (|c0| + |c| |b|/lambda) with kd = {self.kd} and dtheta the angle "
+                 "moved; the rigorous bound (M3) (margins='rigorous') is 8-40x the brake deceleration at the "
+                 "light corner of the default box (0.1 kg, 1 ms tick), where no torque then qualifies"),
             },
             "identification": {"holds": True, "why": (
                 "energy balance over each tick (exact under zero-order hold for the conservative part, notes "
@@ -628,9 +649,10 @@ class GeneralSampledFilter(SafetyFilter):
             "braking_authority": {
                 "holds": False,
                 "why": (f"a_b = {self.a_b:.4g} {self.a_b_source}: " + (
-                    f"kappa = {self.kappa} x the smallest worst-case brake deceleration (minus drift) over "
-                    f"{rep.get('samples', 0)} sampled states and each position face (min "
-                    f"{rep.get('min_deceleration', math.nan):.4g}); a sampled estimate, not a certified lower "
+                    f"kappa = {self.kappa} x the smallest positive worst-case brake deceleration (minus margin) of "
+                    f"the worst position face over {rep.get('samples', 0)} sampled states (overall min "
+                    f"{rep.get('min_deceleration', math.nan):.4g}, share of sampled states with none: "
+                    f"{rep.get('no_braking_share', math.nan):.2f}); a sampled estimate, not a certified lower "
                     "bound over the region the barrier allows" if self.a_b_source == "estimated" else
                     "chosen by the caller, not checked")) if pos else "no position face: not needed",
             },
@@ -654,12 +676,11 @@ class GeneralSampledFilter(SafetyFilter):
         failing = [k for k, c in conds.items() if not c["holds"]]
         return {
             "certified_config": certified,
-            "reason": "all conditions proven" if certified else "not proven: " + ", ".join(failing) + (
-                " (each certified tick is still proven safe" + ("" if self.rigorous else ": none is, see within_tick_drift")
-                + ")"),
+            "reason": "all conditions proven" if certified else "not proven: " + ", ".join(failing),
             "conditions": conds,
             "per_tick_certificate": "a certified tick starts in the safe set (h_s >= 0 for every face) and its torque "
-                                    "keeps every face's one-tick condition for every scale in the box",
+                                    "keeps every face's one-tick condition for every scale in the (identified) box, "
+                                    "given the within-tick margin (proven only with margins='rigorous')",
             "a_b": self.a_b,
             "tick_dt": self.dt,
             "u_max": tuple(self.U.tolist()),
