@@ -242,14 +242,15 @@ def test_a_diverging_simulation_that_mujoco_resets_is_reported_not_hidden():
 
 
 @needs_general_filter
-@pytest.mark.xfail(strict=False, reason="issue 10's general filter overshoots the x_e_dot face by 1.6e-4 m/s here; "
-                   "the same episode on the bundled ArmReach-v0 (same filter, states within 1e-12) does too")
-def test_velocity_mode_known_overshoot_of_the_general_filter():
+@pytest.mark.parametrize("policy, scales", [("uniform", (0.1, 0.1)), ("along-velocity", (10.0, 0.1))])
+def test_velocity_mode_keeps_the_end_effector_speed_below_its_limit(policy, scales):
+    """x_e_dot <= 0.5 m/s at every physics step (uniform at (0.1, 0.1) overshot by 1.6e-4 m/s with an earlier
+    state of the general filter, on the bundled ArmReach-v0 as well)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         env = EnergyCBFSafetyWrapper(gym.make("safe_energy_gym/MujocoArmReach-v0", constraint="velocity"))
-    out = run_episode(env, make_policy("uniform"), 3, 15, (0.1, 0.1))
-    assert out["violation_ticks"] == 0
+    out = run_episode(env, make_policy(policy), 3, 15, scales)
+    assert out["violation_ticks"] == 0 and out["cost"] == 0.0
 
 
 @needs_general_filter
@@ -264,3 +265,16 @@ def test_the_filter_never_sees_the_true_scales():
         assert np.allclose(env.unwrapped.mujoco_hook.scales, scales)
         outs.append(env.filter.filter_tick([0.3, 1.9], [2.0, 4.0], [0.5, 0.5]))
     assert outs[0] == outs[1] == outs[2]
+
+
+@needs_general_filter
+@pytest.mark.xfail(strict=False, reason="issue 10's general filter (as of 2d73e08): in this full-length episode "
+                   "(bang-bang, masses 0.1/0.1, seed 7) 499 ticks are infeasible and the tip leaves the box at agent "
+                   "step 175; the same episode on the bundled ArmReach-v0 with the same filter fails at the same step "
+                   "(states equal to 1e-12 until then), so it is the filter, not the MuJoCo model")
+def test_full_length_arm_episode_known_failure_of_the_general_filter():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = EnergyCBFSafetyWrapper(gym.make("safe_energy_gym/MujocoArmReach-v0"))
+    out = run_episode(env, make_policy("bang-bang"), 7, 180, (0.1, 0.1))
+    assert out["violation_ticks"] == 0
