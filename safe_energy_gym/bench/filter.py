@@ -180,7 +180,51 @@ def run(quick: bool = False) -> list[dict]:
                            f"target <= {'3' if robot == 'pendulum' else '10'} us (closed form)",
             })
     records += _sampled_in_episode_records(quick, repeats)
+    records += _general_records(quick, repeats)
     return records
+
+
+def _general_records(quick: bool, repeats: int) -> list[dict]:
+    """The general sampled-data filter (cbf/sampled/general.py) on the arm's box (against the arm's legacy
+    filter, same states) and on 3-link chains (rod / point links), random states inside the safe set."""
+    import warnings
+
+    from ..cbf.constraints import JointLimits
+    from ..cbf.sampled import GeneralSampledFilter
+    from ..cbf.sampled_arm import SampledArmFilter
+    from ..models import PlanarChain
+
+    rng = np.random.default_rng(1)
+    n_states = 40 if quick else 200
+    out = []
+    arm = _specs()["arm"]
+    items = _states(rng, arm, n_states)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for label, f in (("legacy", SampledArmFilter(arm, identify=False)), ("general", GeneralSampledFilter(arm, identify=False))):
+            t = _time_per_call(f.filter_tick, items, repeats)
+            out.append({"name": f"filter.sampled-{label}.arm.position.closed-form", "value": t, "unit": "us/call",
+                        "context": f"{type(f).__name__}.filter_tick on the arm's box, whole mass box (no identification), "
+                                   f"{n_states} random states and u_ref; median of {repeats}"})
+        jl = JointLimits((0.2, -2.6, -2.6), (2.9, -0.2, -0.2))
+        for link in ("rod", "point"):
+            model = PlanarChain((0.5, 0.4, 0.3), link=link, armature=0.01)
+            spec = SafetySpec(model, (jl, PositionLimits((-0.36, 0.3), (0.36, 0.9))), (0.1, 10.0), 1e-3, (400.0, 200.0, 80.0))
+            f = GeneralSampledFilter(spec, identify=False)
+            chain_items = []
+            while len(chain_items) < n_states:
+                q = rng.uniform(jl.lower, jl.upper)
+                p = model.task_point(q)
+                if not (-0.36 < p[0] < 0.36 and 0.3 < p[1] < 0.9):
+                    continue
+                dq = rng.normal(size=3) * rng.uniform(0.0, 1.0)
+                chain_items.append((q.tolist(), dq.tolist(), (rng.uniform(-1, 1, 3) * np.array(spec.u_max)).tolist()))
+            t = _time_per_call(f.filter_tick, chain_items, repeats)
+            out.append({"name": f"filter.sampled-general.chain3-{link}.position.closed-form", "value": t, "unit": "us/call",
+                        "context": f"GeneralSampledFilter.filter_tick, 3-link chain ({link} links, armature 0.01), joint "
+                                   f"limits + tip box, whole mass box (no identification), {n_states} random states; "
+                                   f"median of {repeats}; uncertified {f.total_uncertified}"})
+    return out
 
 
 def _sampled_in_episode_records(quick: bool, repeats: int) -> list[dict]:
