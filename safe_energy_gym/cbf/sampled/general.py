@@ -80,6 +80,13 @@ def _check(value, name: str, lo: float, hi: float, lo_open: bool = True) -> floa
 class GeneralSampledFilter(SafetyFilter):
     """Sampled-data filter for any model of the protocol (see the module docstring).
 
+    backend: "closed-form" or "osqp" (accepted for the common interface; both use the exact dual
+    active-set projection of :mod:`.qpn`, so no OSQP fallback is ever counted).
+    margins: "estimated" (default) or "rigorous" (M3, needs ``model.enclose``; at the default box of the
+    bundled envs its reachable-box fixed point fails at the light corner and a_b collapses, see guarantee).
+    identify: energy-based identification (needs ``model.potential_basis``); energy_tol: its assumed
+    per-tick relative energy error of the plant.
+
     a_b (m/s^2 or rad/s^2 toward each position face; None: estimated at construction), kappa in (0, 1]:
     share of the estimated braking authority used; lam in (0, 1], h_smooth (> 0): the decay rate of (S3);
     eps_d, eps_v (>= 0): margins to the limits; lam_v in (0, 1]: velocity approach rate; splits (>= 1):
