@@ -18,7 +18,8 @@ actuator-hook protocol the bundled envs use (:class:`~safe_energy_gym.envs.base.
   (MuJoCo joint-limit constraint), ``equality``, ``friction`` (dof friction loss), and ``unstable``: MuJoCo
   found a non-finite or huge acceleration and reset the state (its "simulation is unstable" warning)). Such a step is counted
   **uncertified** in the filter's statistics (so ``info["safety"]["certified"]`` is False and
-  ``uncertified_ticks`` includes it), never trusted: the filter's certificate assumes the model;
+  ``uncertified_ticks`` includes it), never trusted: the filter's certificate assumes the model; a filter
+  with a ``discard_tick()`` method is also told to keep that tick out of its identification;
 - ``reset`` (wrapped): a fresh scale per body group, log-uniform over ``scale_range``, every episode
   (``randomize=True``), or ``reset(options={"scales": [...]})`` (or ``{"mass": kg}``, per group); the bodies' masses and inertias are set
   from their nominal values and ``mj_setConst`` refreshes MuJoCo's derived constants (body_subtreemass,
@@ -195,10 +196,14 @@ class MujocoHook:
                 for kd in kinds:
                     self.step_unmodelled[kd] += 1
                     self.total_unmodelled[kd] += 1
-                if tick is not None and st is not None and st.uncertified == before:
-                    st.uncertified += 1  # the filter certified a tick its model did not describe: revoke it
-                    if hasattr(filt, "total_uncertified"):
-                        filt.total_uncertified += 1
+                if tick is not None:
+                    if st is not None and st.uncertified == before:
+                        st.uncertified += 1  # the filter certified a tick its model did not describe: revoke it
+                        if hasattr(filt, "total_uncertified"):
+                            filt.total_uncertified += 1
+                    discard = getattr(filt, "discard_tick", None)
+                    if callable(discard):  # keep the tick out of the filter's identification, if it has one
+                        discard()
             hv = h(d.qpos[self.qadr], d.qvel[self.dadr])
             if hv < self.step_h_min:
                 self.step_h_min = hv

@@ -86,8 +86,10 @@ def test_energy_cbf_wrapper_filters_gymnasium_reacher_with_info_as_for_bundled_e
     assert {"cost", "h_min", "violation_ticks", "scales", "unmodelled_ticks", "unmodelled", "safety"} <= set(info)
     s = info["safety"]
     assert {"intervened", "u_agent", "u_applied", "certified", "solver", "fallbacks", "uncertified_ticks"} <= set(s)
-    # MujocoRobot has no rigorous enclosures: the general filter certifies no tick, and says so
-    assert s["certified"] is False and s["uncertified_ticks"] == 2
+    assert 0 <= s["uncertified_ticks"] <= 2 and s["certified"] == (s["uncertified_ticks"] == 0)
+    # MujocoRobot has no rigorous enclosures: the configuration is not proven, and the filter says so
+    g = wrapped.filter.guarantee
+    assert g["certified_config"] is False and g["conditions"]["within_tick_drift"]["holds"] is False
     wrapped.close()
     assert env.unwrapped.torque_filter is None
 

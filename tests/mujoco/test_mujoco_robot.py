@@ -207,3 +207,24 @@ def test_mujoco_robot_of_the_mjcf_arm_equals_the_hand_written_two_link_arm():
         assert np.allclose(robot.task_point(q), arm.task_point(q), atol=1e-14)
         assert np.allclose(robot.task_jacobian(q), arm.task_jacobian(q), atol=1e-14)
         assert np.allclose(robot.task_jdot_qdot(q, dq), arm.task_jdot_qdot(q, dq), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["arm3d", "reacher", "mujoco-arm"])
+def test_potential_basis_is_the_potential_of_the_gravity_and_spring_terms(name):
+    """The general filter identifies the scales from energy balance with ``potential_basis``: each V_i must be
+    the potential whose gradient is group i's bias at rest, and V0's the known part's (springs included)."""
+    _, robot = ROBOTS[name]()
+    rng = np.random.default_rng(9)
+    eps = 1e-6
+    zero = np.zeros(robot.n)
+    for _ in range(5):
+        q = rng.uniform(-1.2, 1.2, robot.n)
+        b0, bs = robot.bias_basis(q, zero)
+        grads = []
+        for e in np.eye(robot.n):
+            (Vp0, Vps), (Vm0, Vms) = robot.potential_basis(q + eps * e), robot.potential_basis(q - eps * e)
+            grads.append((np.array([Vp0, *Vps]) - np.array([Vm0, *Vms])) / (2 * eps))
+        G = np.array(grads).T  # (1 + p, n)
+        assert np.allclose(G[0], b0, rtol=1e-6, atol=1e-7)
+        for Gi, bi in zip(G[1:], bs, strict=True):
+            assert np.allclose(Gi, bi, rtol=1e-6, atol=1e-7)
