@@ -39,6 +39,11 @@ class PassThrough(SafetyFilter):
         self.calls.append((tuple(q), tuple(dq), tuple(u_ref)))
         return self._record(u_ref, tuple(u_ref), True)
 
+    discarded = 0
+
+    def discard_tick(self):
+        self.discarded += 1
+
 
 def _reacher_spec(env, **kw):
     return MujocoSafetySpec.from_env(
@@ -190,6 +195,7 @@ def test_joint_limit_forces_are_reported_uncertified_never_trusted():
         limit_ticks += info["unmodelled"]["limit"]
         assert st.uncertified == info["unmodelled_ticks"]  # exactly the flagged ticks lose their certificate
     assert limit_ticks > 0 and base.mujoco_hook.total_unmodelled["limit"] == limit_ticks
+    assert f.discarded == f.total_uncertified == limit_ticks  # kept out of identification too
 
 
 def test_a_contact_on_the_robot_is_reported_uncertified():
