@@ -166,6 +166,7 @@ class GeneralSampledFilter(SafetyFilter):
     # ------------------------------------------------------------------ identification
     def reset(self) -> None:
         """Forget the episode: the scale box back to the declared one."""
+        super().reset()
         self._set_box(self.s_lo0, self.s_hi0)
         self._prev = None
         self.identified_ticks = 0
