@@ -171,6 +171,11 @@ class GeneralSampledFilter(SafetyFilter):
         self._prev = None
         self.identified_ticks = 0
 
+    def discard_tick(self) -> None:
+        """The last tick is not described by the model (e.g. a contact, reported by the MuJoCo hook): keep
+        it out of the identification (the next tick does not use it as the start of an energy balance)."""
+        self._prev = None
+
     def _set_box(self, lo, hi) -> None:
         self.s_lo, self.s_hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
         self.s_nom = np.sqrt(self.s_lo * self.s_hi)
