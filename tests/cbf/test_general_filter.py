@@ -284,3 +284,22 @@ def test_joint_velocity_limits_are_enforced_tick_by_tick():
     for s in itertools.product((0.1, 10.0), repeat=3):
         _, x = _fine_tick(CHAIN, q, dq, u, s, 1e-3, PositionLimits((-9, -9), (9, 9)))
         assert np.all(np.abs(x[3:]) <= 3.0)
+
+
+def test_identification_narrows_the_box_keeps_the_truth_and_skips_discarded_ticks():
+    """Energy-balance identification on a simulated chain (true masses inside the box): the box shrinks,
+    always contains the truth, and a discarded tick is not used."""
+    f = GeneralSampledFilter(chain_spec(), brake_samples=8)
+    truth = np.array([0.3, 4.0, 1.5])
+    q, dq = np.array([1.3, -1.2, -1.1]), np.zeros(3)
+    rng = np.random.default_rng(27)
+    for k in range(60):
+        u = np.array(f.filter_tick(q.tolist(), dq.tolist(), (rng.uniform(-0.3, 0.3, 3) * np.array(U3)).tolist()))
+        if k == 30:
+            f.discard_tick()
+            assert f._prev is None
+        _, x = _fine_tick(CHAIN, q, dq, u, truth, 1e-3, PositionLimits((-9, -9), (9, 9)))
+        q, dq = x[:3], x[3:]
+        lo, hi = np.array(f.scale_box).T
+        assert np.all(lo <= truth * (1 + 1e-9)) and np.all(truth <= hi * (1 + 1e-9))
+    assert f.identified_ticks > 0 and np.all(np.array(f.scale_box)[:, 1] / np.array(f.scale_box)[:, 0] < 100.0)
