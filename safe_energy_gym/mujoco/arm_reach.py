@@ -184,11 +184,4 @@ class MujocoArmReachEnv(MujocoEnv):
         return self._get_obs(), float(reward), False, False, {"is_success": bool(dist < self.SUCCESS_RADIUS)}
 
 
-def make_safe_arm_reach(**kwargs):
-    """``safe_energy_gym/SafeMujocoArmReach-v0``: MujocoArmReach-v0 inside ``EnergyCBFSafetyWrapper``."""
-    from ..wrappers import EnergyCBFSafetyWrapper
-
-    return EnergyCBFSafetyWrapper(MujocoArmReachEnv(**kwargs))
-
-
-__all__ = ["ARM_XML", "MujocoArmReachEnv", "make_safe_arm_reach"]
+__all__ = ["ARM_XML", "MujocoArmReachEnv"]

@@ -86,11 +86,10 @@ def make_reacher(variant: str = "default", scale_range=(0.1, 10.0), randomize: b
     return env
 
 
-def make_safe_reacher(**kwargs):
-    """``make_reacher(**kwargs)`` inside ``EnergyCBFSafetyWrapper`` (the filter at every physics step)."""
-    from ..wrappers import EnergyCBFSafetyWrapper
+def make_reacher_low_armature(**kwargs):
+    """``safe_energy_gym/MujocoReacherLowArmature-v5``: ``make_reacher(variant="low-armature", **kwargs)``."""
+    kwargs.setdefault("variant", "low-armature")
+    return make_reacher(**kwargs)
 
-    return EnergyCBFSafetyWrapper(make_reacher(**kwargs))
 
-
-__all__ = ["BOX", "ELBOW_LIMIT", "VARIANTS", "make_reacher", "make_safe_reacher", "reacher_limits"]
+__all__ = ["BOX", "ELBOW_LIMIT", "VARIANTS", "make_reacher", "make_reacher_low_armature", "reacher_limits"]
