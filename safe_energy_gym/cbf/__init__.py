@@ -41,7 +41,7 @@ from .position import (
     project_position_batch,
 )
 from .qp import QPSolution, max_row_violation, project_halfspace, solve_qp
-from .sampled import SampledDataFilter, sampled_filter_class
+from .sampled import GeneralSampledFilter, SampledDataFilter, sampled_filter_class
 from .spec import SafetySpec
 from .velocity import (
     arm_velocity_halfspace,
@@ -96,6 +96,7 @@ __all__ = [
     "FORMULATIONS",
     "PAPER_C",
     "FilterStats",
+    "GeneralSampledFilter",
     "JointLimits",
     "JointVelocityLimits",
     "MFQPSolution",

@@ -1,15 +1,19 @@
-"""Gymnasium environments: the paper's pendulum and 2-link arm with unknown masses (DESIGN.md section 4)."""
+"""Gymnasium environments: the paper's pendulum and 2-link arm, and an n-link planar chain, with unknown
+masses (DESIGN.md section 4)."""
 
 from .arm_reach import ArmReachEnv, ik
 from .base import RobotEnv
+from .chain_reach import ChainReachEnv
 from .pendulum import PendulumEnv
-from .registration import ARM_ID, MAX_EPISODE_STEPS, PENDULUM_ID, register_envs
+from .registration import ARM_ID, CHAIN_ID, MAX_EPISODE_STEPS, PENDULUM_ID, register_envs
 
 __all__ = [
     "ARM_ID",
+    "CHAIN_ID",
     "MAX_EPISODE_STEPS",
     "PENDULUM_ID",
     "ArmReachEnv",
+    "ChainReachEnv",
     "PendulumEnv",
     "RobotEnv",
     "ik",

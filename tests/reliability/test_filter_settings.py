@@ -20,6 +20,7 @@ from safe_energy_gym.errors import GuaranteeWarning, InvalidParameterError
 
 PEND = "safe_energy_gym/Pendulum-v0"
 ARM = "safe_energy_gym/ArmReach-v0"
+CHAIN = "safe_energy_gym/ChainReach-v0"
 
 #: (env id, formulation, setting, valid range description): every numeric / flag setting
 SETTINGS = {
@@ -27,6 +28,9 @@ SETTINGS = {
                         "eps_v": "[0, 1]", "identify": "bool"},
     (ARM, "sampled"): {"a_b": "> 0", "lam": "(0, 1]", "h_smooth": "> 0", "eps_d": "[0, 0.1]", "eps_v": "[0, 1]",
                        "drift": "[0, 100]", "identify": "bool", "max_exchange": "int >= 1", "lam_v": "(0, 1]"},
+    (CHAIN, "sampled"): {"a_b": "> 0", "kappa": "(0, 1]", "lam": "(0, 1]", "h_smooth": "> 0", "eps_d": ">= 0",
+                         "eps_v": ">= 0", "lam_v": "(0, 1]", "splits": "int 1..8", "brake_samples": "int >= 8",
+                         "kd": "> 0", "energy_tol": "[0, 1]", "identify": "bool"},
     (PEND, "paper"): {"c": "> 0", "gamma": "(0, 1]"},
     (ARM, "paper"): {"c": "> 0", "gamma": "(0, 1]"},
     (PEND, "model-based"): {"k1": "> 0", "k2": "> 0", "k_v": "> 0"},
@@ -37,7 +41,8 @@ SETTINGS = {
 ALWAYS_BAD = [float("nan"), float("inf"), -float("inf"), -1.0, "0.5", None, [0.5], 10**400]
 #: per range, extra values outside it
 OUTSIDE = {"(0, 1)": [0.0, 1.0, 1.5], "(0, 1]": [0.0, 1.5], "> 0": [0.0], "[0, 0.1]": [0.2], "[0, 1]": [2.0],
-           "[0, 100]": [1e3], "bool": [0, 1, 0.5], "int >= 1": [0, 2.5, True]}
+           "[0, 100]": [1e3], "bool": [0, 1, 0.5], "int >= 1": [0, 2.5, True], ">= 0": [],
+           "int 1..8": [0, 9, 2.5, True], "int >= 8": [7, 8.5, True]}
 
 
 @pytest.fixture(autouse=True)
@@ -55,7 +60,8 @@ def _spec(env_id, constraint="position", **env_kw):
 
 
 CASES = [(env_id, form, name, bad) for (env_id, form), names in SETTINGS.items() for name, rng in names.items()
-         for bad in ALWAYS_BAD + OUTSIDE[rng] if not (bad is None and (rng == "bool" or name == "c"))]
+         for bad in ALWAYS_BAD + OUTSIDE[rng]
+         if not (bad is None and (rng == "bool" or name in ("c", "a_b", "splits")))]
 
 
 @pytest.mark.parametrize("env_id,formulation,name,bad", CASES,
@@ -67,8 +73,7 @@ def test_every_bad_setting_is_rejected_naming_the_setting(env_id, formulation, n
     assert "got" in msg and "expected" in msg and len(msg) < 400
 
 
-@pytest.mark.parametrize("env_id", [PEND, ARM])
-@pytest.mark.parametrize("formulation", ["sampled", "paper", "model-based"])
+@pytest.mark.parametrize("env_id,formulation", sorted(SETTINGS))
 def test_unknown_settings_are_rejected_naming_the_accepted_ones(env_id, formulation):
     with pytest.raises(InvalidParameterError, match="unknown settings") as info:
         make_filter(formulation, _spec(env_id), epsilon_d=1e-3)

@@ -51,6 +51,7 @@ import math
 
 import numpy as np
 
+from ..._validate import check_count, check_flag, check_real
 from ...errors import InvalidParameterError
 from ..base import SafetyFilter
 from ..braking import max_face_acceleration
@@ -64,17 +65,8 @@ POS, VEL = 0, 1
 
 
 def _check(value, name: str, lo: float, hi: float, lo_open: bool = True) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
-    if not ok:
-        lb = "(" if lo_open else "["
-        raise InvalidParameterError(
-            f"GeneralSampledFilter.{name}: got {value!r}; expected a finite number in {lb}{lo:g}, {hi:g}]."
-        )
-    return v
+    """A setting of the filter as a finite float in (lo, hi] (or [lo, hi]), else InvalidParameterError."""
+    return check_real(value, f"GeneralSampledFilter.{name}", lo, hi, lo_open=lo_open)
 
 
 class GeneralSampledFilter(SafetyFilter):
@@ -118,7 +110,7 @@ class GeneralSampledFilter(SafetyFilter):
         self.margins = margins
         self.kd = _check(kd, "kd", 0.0, math.inf)
         self.energy_tol = _check(energy_tol, "energy_tol", 0.0, 1.0, lo_open=False)
-        self.identify = bool(identify) and callable(getattr(spec.model, "potential_basis", None))
+        self.identify = check_flag(identify, "GeneralSampledFilter.identify") and callable(getattr(spec.model, "potential_basis", None))
         model = spec.model
         self.model = model
         self.p = int(model.n_params)
@@ -132,12 +124,10 @@ class GeneralSampledFilter(SafetyFilter):
         self.u_norm = float(np.linalg.norm(self.U))
         if splits is None:
             splits = 4 if self.p <= 2 else (2 if self.p == 3 else 1)
-        if isinstance(splits, bool) or not isinstance(splits, (int, np.integer)) or not 1 <= int(splits) <= 8:
-            raise InvalidParameterError(f"GeneralSampledFilter.splits: got {splits!r}; expected an integer in 1..8.")
+        splits = check_count(splits, "GeneralSampledFilter.splits", 1, 8)
         self.splits = int(splits)
-        if isinstance(brake_samples, bool) or not isinstance(brake_samples, (int, np.integer)) or brake_samples < 8:
-            raise InvalidParameterError(
-                f"GeneralSampledFilter.brake_samples: got {brake_samples!r}; expected an integer >= 8.")
+        brake_samples = check_count(brake_samples, "GeneralSampledFilter.brake_samples", 8, 100000)
+        seed = check_count(seed, "GeneralSampledFilter.seed", 0, 2**63 - 1)
         self.rigorous = callable(getattr(model, "enclose", None))
         self._enclose = model.enclose if self.rigorous else (
             lambda a, b, c, d: estimated_enclosure(model, a, b, c, d))
