@@ -122,6 +122,16 @@ class SafetyFilter(ABC):
             else:
                 solver.reset_warm_start()
 
+    def revoke_certificate(self) -> None:
+        """Count the last tick as uncertified after the fact (e.g. a MuJoCo hook saw a contact or a
+        joint-limit force during it: the filter's model did not describe that tick). Idempotent per tick:
+        a tick already recorded uncertified is not counted twice."""
+        st = self.stats
+        if st.ticks and not getattr(self, "_revoked_tick", -1) == st.ticks and st.uncertified < st.ticks:
+            st.uncertified += 1
+            self.total_uncertified += 1
+            self._revoked_tick = st.ticks
+
     def _check_guarantee_config(self) -> None:
         """Warn (once) if ``self.guarantee["certified_config"]`` is False, naming why."""
         g = getattr(self, "guarantee", None) or {}

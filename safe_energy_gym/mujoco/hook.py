@@ -198,9 +198,12 @@ class MujocoHook:
                     self.total_unmodelled[kd] += 1
                 if tick is not None:
                     if st is not None and st.uncertified == before:
-                        st.uncertified += 1  # the filter certified a tick its model did not describe: revoke it
-                        if hasattr(filt, "total_uncertified"):
-                            filt.total_uncertified += 1
+                        # the filter certified a tick its model did not describe: revoke it
+                        revoke = getattr(filt, "revoke_certificate", None)
+                        if callable(revoke):
+                            revoke()
+                        else:
+                            st.uncertified += 1
                     discard = getattr(filt, "discard_tick", None)
                     if callable(discard):  # keep the tick out of the filter's identification, if it has one
                         discard()

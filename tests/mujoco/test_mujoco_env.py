@@ -276,7 +276,7 @@ def test_the_filter_never_sees_the_true_scales():
 
 
 @needs_general_filter
-@pytest.mark.xfail(strict=False, reason="issue 10's general filter (as of c6ca582): in this full-length episode "
+@pytest.mark.xfail(strict=True, reason="issue 10's general filter (as of c6ca582): in this full-length episode "
                    "(bang-bang, masses 0.1/0.1, seed 7) 499 ticks are infeasible and the tip leaves the box at agent "
                    "step 175; the bundled ArmReachEnv with GeneralSampledFilter(env.safety_spec) (not its default "
                    "legacy arm filter) fails at the same step, states equal to 1e-12 until then: the filter, not MuJoCo")

@@ -236,3 +236,16 @@ def test_arm_fallback_has_the_least_exact_worst_case_violation_among_the_candida
         if seen >= 40:
             break
     assert seen > 0
+
+
+def test_revoking_a_certificate_counts_the_last_tick_once():
+    """A hook that sees forces the model lacks (MuJoCo contacts) revokes the tick's certificate."""
+    f = _filter(PEND, "position")
+    f.filter_tick([0.0], [0.0], [0.0])
+    assert f.stats.uncertified == 0
+    f.revoke_certificate()
+    f.revoke_certificate()
+    assert f.stats.uncertified == 1 and f.total_uncertified == 1
+    f.filter_tick([0.0], [0.0], [0.0])
+    f.revoke_certificate()
+    assert f.pop_stats().uncertified == 2
