@@ -3,9 +3,15 @@
 Importing this package does not import stable-baselines3 or torch; the functions do, lazily, and raise
 an error naming ``pip install "safe-energy-gym[train]"`` when they are missing.
 
-    from safe_energy_gym.agents import make_config, train, evaluate
+    from safe_energy_gym.agents import make_config
+    from safe_energy_gym.agents.evaluate import evaluate
+    from safe_energy_gym.agents.train import train
     summary = train(make_config("pendulum", safety="sampled"), "runs/pendulum")
     result = evaluate("runs/pendulum")
+
+(``safe_energy_gym.agents.train`` and ``.evaluate`` are the modules: Python sets a package attribute to
+its submodule once the submodule is imported, so a package-level alias of the same name could not stay
+the function.)
 
 ``SafetyEvalCallback`` (SB3's ``EvalCallback`` that also logs the evaluation episodes' cost) is in
 :mod:`~safe_energy_gym.agents.eval_callback`.
@@ -18,19 +24,10 @@ from typing import Any
 from .config import PPOParams, TrainConfig, make_config
 from .recipes import RECIPES, Recipe
 
-__all__ = ["RECIPES", "PPOParams", "Recipe", "SafetyEvalCallback", "TrainConfig", "evaluate", "make_config",
-           "train"]
+__all__ = ["RECIPES", "PPOParams", "Recipe", "SafetyEvalCallback", "TrainConfig", "make_config"]
 
 
 def __getattr__(name: str) -> Any:
-    if name == "train":
-        from .train import train
-
-        return train
-    if name == "evaluate":
-        from .evaluate import evaluate
-
-        return evaluate
     if name == "SafetyEvalCallback":
         from .eval_callback import SafetyEvalCallback
 
