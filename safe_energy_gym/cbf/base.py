@@ -122,6 +122,21 @@ class SafetyFilter(ABC):
             else:
                 solver.reset_warm_start()
 
+    def _single_task_constraint(self):
+        """The spec's constraint for formulations that handle exactly one PositionLimits or VelocityLimit
+        on the task point (the paper's rows, the nominal-mass baseline); else InvalidParameterError."""
+        from ..errors import InvalidParameterError
+        from .constraints import PositionLimits, VelocityLimit
+
+        cons = self.spec.constraint
+        if not isinstance(cons, (PositionLimits, VelocityLimit)):
+            raise InvalidParameterError(
+                f"{type(self).__name__}: got the constraint {cons!r}; expected one PositionLimits or VelocityLimit "
+                "on the task point (this formulation has no rows for joint limits or several constraints). Use "
+                "formulation='sampled', which takes any of them."
+            )
+        return cons
+
     def revoke_certificate(self) -> None:
         """Count the last tick as uncertified after the fact (e.g. a MuJoCo hook saw a contact or a
         joint-limit force during it: the filter's model did not describe that tick). Idempotent per tick:

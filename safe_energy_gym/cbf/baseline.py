@@ -37,7 +37,7 @@ class ModelBasedFilter(SafetyFilter):
         self.k1 = check_positive(k1, "ModelBasedFilter.k1")
         self.k2 = check_positive(k2, "ModelBasedFilter.k2")
         self.k_v = check_positive(k_v, "ModelBasedFilter.k_v")
-        self.kind = spec.constraint.kind
+        self.kind = self._single_task_constraint().kind
         self.nominal = tuple(spec.nominal_masses)
         self.u_max = tuple(spec.u_max)
         self._box = list(self.u_max) if check_flag(torque_box, "ModelBasedFilter.torque_box") else None

@@ -64,8 +64,8 @@ class PaperFilter(SafetyFilter):
     def __init__(self, spec: SafetySpec, bounds: InertiaBounds | None = None, backend: str = "closed-form",
                  c: float | None = None, gamma: float = 0.9) -> None:
         super().__init__(spec, backend)
+        cons = self._single_task_constraint()
         self.bounds = check_bounds(default_bounds(spec) if bounds is None else bounds)
-        cons = spec.constraint
         self.kind = cons.kind
         n = spec.n
         if n not in (1, 2):

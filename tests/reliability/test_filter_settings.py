@@ -161,3 +161,11 @@ def test_a_spec_mass_range_of_the_wrong_shape_is_rejected(bad):
 
     with pytest.raises(InvalidParameterError, match="mass_range"):
         SafetySpec(Pendulum(), PositionLimits((-1.0,), (1.0,)), bad)
+
+
+@pytest.mark.parametrize("formulation", ["paper", "model-based"])
+@pytest.mark.parametrize("constraint", ["position", "velocity"])
+def test_formulations_without_rows_for_several_constraints_say_so(formulation, constraint):
+    """The chain declares joint limits with its task box: the paper's rows and the baseline have none."""
+    with pytest.raises(InvalidParameterError, match="formulation='sampled'"):
+        make_filter(formulation, _spec(CHAIN, constraint))
