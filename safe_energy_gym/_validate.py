@@ -89,6 +89,23 @@ def check_count(value, name: str, minimum: int = 1, maximum: int = 10**9) -> int
     return int(value)
 
 
+def check_positive_vector(value, n: int, name: str, what: str = "a positive value") -> np.ndarray:
+    """``value`` as a float64 array of shape (n,), finite and > 0: a scalar (the same for every entry) or a
+    sequence of n; else :class:`InvalidParameterError` naming ``what`` (e.g. "a torque in N m") and n."""
+    expected = f"{what} (finite, > 0), or a sequence of {n} of them" if n > 1 else f"{what} (finite, > 0)"
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise InvalidParameterError(f"{name}: got {_short(value)}; expected {expected}.")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InvalidParameterError(f"{name}: got {_short(value)}; expected {expected}.") from exc
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InvalidParameterError(f"{name}: got {_short(value)}; expected {expected}.")
+    return arr
+
+
 def check_positive(value: float, name: str) -> float:
     """Return ``value`` as float if finite and > 0, else raise :class:`InvalidParameterError`."""
     v = _as_float(value, name, "a positive real number")

@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validate import as_vector
+from ._validate import as_vector, check_positive_vector
 from .cbf.spec import SafetySpec
 from .errors import InvalidParameterError, SafeEnergyGymError, WrapperClosedError
 
@@ -157,14 +157,7 @@ class EnergyCBFSafetyWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 "read_state=fn(env) -> (q, dq) so the filter can see the state."
             )
         self._read_state = read_state
-        try:
-            scale = np.broadcast_to(np.asarray(torque_scale, dtype=np.float64), (spec.n,)).copy()
-        except (TypeError, ValueError, OverflowError) as exc:
-            raise InvalidParameterError(
-                f"torque_scale: got {torque_scale!r}; expected a positive number or {spec.n} of them (N m per unit)."
-            ) from exc
-        if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise InvalidParameterError(f"torque_scale: got {torque_scale!r}; expected positive finite values.")
+        scale = check_positive_vector(torque_scale, spec.n, "torque_scale", "a torque per action unit in N m")
         self._scale = scale
         space = self.env.action_space
         if not (isinstance(space, gym.spaces.Box) and np.issubdtype(space.dtype, np.floating)

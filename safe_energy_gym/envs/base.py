@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .._validate import _short, as_vector, check_mass_range, check_nonnegative
+from .._validate import _short, as_vector, check_mass_range, check_nonnegative, check_positive_vector
 from ..cbf.spec import SafetySpec
 from ..errors import InvalidInputError, InvalidParameterError, MassOutsideRangeWarning, NonFiniteStateError
 from .render import Canvas, HumanWindow, check_pygame
@@ -48,17 +48,7 @@ def _check_int(value, name: str, minimum: int = 1) -> int:
 
 def _check_torques(value, n: int, name: str) -> tuple[float, ...]:
     """A positive torque (N m) per joint: a scalar (same for every joint) or a sequence of n."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise InvalidParameterError(f"{name}: got {value!r}; expected a positive torque in N m or {n} of them.") from exc
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InvalidParameterError(
-            f"{name}: got {value!r}; expected a finite torque > 0 in N m, or a sequence of {n} such torques."
-        )
-    return tuple(float(v) for v in arr)
+    return tuple(float(v) for v in check_positive_vector(value, n, name, "a torque in N m"))
 
 
 class RobotEnv(gym.Env):
@@ -407,19 +397,7 @@ class RobotEnv(gym.Env):
 
     def _check_mass_option(self, value) -> tuple[float, ...]:
         k = int(self.model.n_masses)
-        try:
-            arr = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError, OverflowError) as exc:
-            raise InvalidParameterError(
-                f"options['mass']: got {value!r}; expected a mass in kg > 0 (or {k} of them, one per link)."
-            ) from exc
-        if arr.ndim == 0:
-            arr = np.full(k, float(arr))
-        if arr.shape != (k,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-            raise InvalidParameterError(
-                f"options['mass']: got {value!r}; expected a finite mass > 0 in kg"
-                + (f", or a sequence of {k} such masses (one per link)." if k > 1 else ".")
-            )
+        arr = check_positive_vector(value, k, "options['mass']", "a mass in kg" + (" (one per link)" if k > 1 else ""))
         lo, hi = self.mass_range
         tol = 1e-12
         if np.any(arr < lo * (1 - tol)) or np.any(arr > hi * (1 + tol)):

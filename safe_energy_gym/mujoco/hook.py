@@ -38,6 +38,7 @@ import math
 import mujoco
 import numpy as np
 
+from .._validate import check_positive_vector
 from ..cbf.constraints import JointLimits, JointVelocityLimits, PositionLimits, VelocityLimit
 from ..errors import InvalidInputError, InvalidParameterError
 from .robot import scale_model
@@ -232,18 +233,9 @@ class MujocoHook:
         return obs, reward, terminated, truncated, info
 
     def check_scales(self, value) -> np.ndarray:
-        p = len(self.groups)
-        try:
-            s = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InvalidParameterError(f"options['scales']: got {value!r}; expected {p} positive scales.") from exc
-        if s.ndim == 0:
-            s = np.full(p, float(s))
-        if s.shape != (p,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
-            raise InvalidParameterError(
-                f"options['scales']: got {value!r}; expected a positive scale or {p} of them (one per body group "
-                f"{[list(g) for g in self.robot.group_names]}).")
-        return s
+        groups = [list(g) for g in self.robot.group_names]
+        return check_positive_vector(value, len(self.groups), "options['scales']",
+                                     f"a mass scale (one per body group {groups})")
 
     def reset(self, *, seed=None, options=None):
         options = {} if options is None else dict(options)

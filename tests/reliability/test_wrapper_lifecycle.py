@@ -168,3 +168,14 @@ def test_a_wrapped_env_with_the_osqp_backend_survives_pickle_and_deepcopy_after_
     first = _episode(env, Outward(), 5, seed=2)
     for clone in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
         assert _episode(clone, Outward(), 5, seed=2) == first
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), 10**400, "2", [1.0, 2.0, 3.0]])
+def test_mujoco_scale_options_are_validated_like_the_mass_options(bad):
+    """One validator for every positive per-joint / per-group vector (masses, torques, scales, torque_scale):
+    before, options={"scales": 10**400} raised a raw OverflowError."""
+    pytest.importorskip("mujoco")
+    env = gym.make("safe_energy_gym/MujocoReacherLowArmature-v5")
+    with pytest.raises(SafeEnergyGymError, match="scales"):
+        env.reset(seed=0, options={"scales": bad})
+    env.reset(seed=0)
