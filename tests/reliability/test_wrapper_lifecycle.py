@@ -174,7 +174,11 @@ def test_a_wrapped_env_with_the_osqp_backend_survives_pickle_and_deepcopy_after_
 def test_mujoco_scale_options_are_validated_like_the_mass_options(bad):
     """One validator for every positive per-joint / per-group vector (masses, torques, scales, torque_scale):
     before, options={"scales": 10**400} raised a raw OverflowError."""
-    pytest.importorskip("mujoco")
+    import importlib.util
+    import os
+
+    if importlib.util.find_spec("mujoco") is None and os.environ.get("CI") != "true":
+        pytest.skip("mujoco (extra [mujoco]) is not installed")  # in CI it must be: then this test fails
     env = gym.make("safe_energy_gym/MujocoReacherLowArmature-v5")
     with pytest.raises(SafeEnergyGymError, match="scales"):
         env.reset(seed=0, options={"scales": bad})
