@@ -28,38 +28,33 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def _scatter_by_label(ax, points, xlabel: str, ylabel: str, title: str) -> None:
+    """Scatter (x, y, label) points, one colour and one legend entry per label, symlog x axis."""
+    seen = set()
+    for x, y, label in points:
+        ax.scatter(x, y, color=COLORS.get(label, "tab:blue"), label=None if label in seen else label, alpha=0.8)
+        seen.add(label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.set_xscale("symlog", linthresh=1.0)
+    if seen:
+        ax.legend(fontsize=8)
+
+
 def plot_return_vs_violations(rows, records, path: Path) -> Path:
     from ..agents.deps import import_pyplot
 
     plt = import_pyplot()
     safety_of = {r["id"]: (r.get("config") or {}).get("safety", "?") for r in records}
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    seen = set()
-    for r in rows:
-        if r["status"] != "ok" or r["final_return"] is None:
-            continue
-        s = safety_of.get(r["id"], "?")
-        a.scatter(r["violating_training_steps"], r["final_return"], color=COLORS.get(s, "tab:blue"),
-                  label=None if s in seen else s, alpha=0.8)
-        seen.add(s)
-    a.set_xlabel("violating training steps")
-    a.set_ylabel("return, last 100 training episodes")
-    a.set_title("training (colour: filter during training)")
-    a.set_xscale("symlog", linthresh=1.0)
-    if seen:
-        a.legend(fontsize=8)
-    seen = set()
-    for r in rows:
-        for f, e in r["eval"].items():
-            b.scatter(e["violation_steps"], e["mean_return"], color=COLORS.get(f, "tab:blue"),
-                      label=None if f in seen else f, alpha=0.8)
-            seen.add(f)
-    b.set_xlabel("evaluation violation steps (all masses)")
-    b.set_ylabel("evaluation mean return")
-    b.set_title("evaluation (colour: evaluation filter)")
-    b.set_xscale("symlog", linthresh=1.0)
-    if seen:
-        b.legend(fontsize=8)
+    train_pts = [(r["violating_training_steps"], r["final_return"], safety_of.get(r["id"], "?")) for r in rows
+                 if r["status"] == "ok" and r["final_return"] is not None]
+    eval_pts = [(e["violation_steps"], e["mean_return"], f) for r in rows for f, e in r["eval"].items()]
+    _scatter_by_label(a, train_pts, "violating training steps", "return, last 100 training episodes",
+                      "training (colour: filter during training)")
+    _scatter_by_label(b, eval_pts, "evaluation violation steps (all masses)", "evaluation mean return",
+                      "evaluation (colour: evaluation filter)")
     fig.tight_layout()
     try:
         return _save(fig, path)
