@@ -40,7 +40,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--n-random", type=int, default=None,
                    help="random log-uniform masses per cell besides the grid 0.1, 0.3, 1, 3, 10 kg (default 20)")
     g.add_argument("--steps", type=int, default=None, help="agent steps per episode (default 100)")
-    g.add_argument("--envs", default=None, help="comma-separated env ids (default: both)")
+    g.add_argument("--envs", default=None,
+                   help="comma-separated env ids (default: the bundled ones), or 'mujoco' for the MuJoCo ids (extra [mujoco])")
+    g.add_argument("--tick-hz", default=None,
+                   help="comma-separated actuator rates in Hz to run the safety grid at, e.g. 1000,500,200,100,50 "
+                        "(default: the env's own, 1000)")
+    v = p.add_argument_group("env, train and filter benchmarks")
+    v.add_argument("--n-envs", default=None,
+                   help="comma-separated env counts, e.g. 1,8,64,256 (env: native vector env vs DummyVecEnv; "
+                        "train: PPO n_envs; filter: batched filter sizes)")
     g.add_argument("--constraints", default=None, help="comma-separated: position,velocity (default: both)")
     g.add_argument("--filters", default=None,
                    help="comma-separated subset of: " + ", ".join(_filter_labels()))
@@ -50,6 +58,19 @@ def _filter_labels() -> list[str]:
     from .bench.episodes import FILTERS
 
     return list(FILTERS)
+
+
+def _int_list(text: str | None, flag: str) -> list[int] | None:
+    """'1,8,64' -> [1, 8, 64]; None stays None; anything else is a CLIError naming the flag."""
+    if text is None:
+        return None
+    try:
+        vals = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        vals = []
+    if not vals or any(v < 1 for v in vals):
+        raise CLIError(f"{flag}: got {text!r}; expected comma-separated positive integers, e.g. 1,8,64.")
+    return vals
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -71,18 +92,28 @@ def run_cli(args: argparse.Namespace) -> int:
             raise CLIError(f"--{name.replace('_', '-')}: got {v}; expected a {'non-negative' if name == 'n_random' else 'positive'} integer.")
     env_ids = constraints = None
     if args.envs:
-        from .bench.episodes import ENV_IDS
+        from .bench.episodes import ENV_IDS, MUJOCO_ENV_IDS
 
-        env_ids = [e.strip() for e in args.envs.split(",") if e.strip()]
-        if any(e not in ENV_IDS for e in env_ids):
-            raise CLIError(f"--envs: got {env_ids}; expected a comma-separated subset of {list(ENV_IDS)}.")
+        env_ids = []
+        for e in (e.strip() for e in args.envs.split(",")):
+            if e == "mujoco":
+                env_ids += list(MUJOCO_ENV_IDS)
+            elif e:
+                env_ids.append(e)
+        known = list(ENV_IDS) + list(MUJOCO_ENV_IDS)
+        if any(e not in known for e in env_ids):
+            raise CLIError(f"--envs: got {env_ids}; expected a comma-separated subset of {known}, or 'mujoco'.")
+    tick_hz = _int_list(args.tick_hz, "--tick-hz")
+    n_envs = _int_list(args.n_envs, "--n-envs")
     if args.constraints:
         constraints = [c.strip() for c in args.constraints.split(",") if c.strip()]
         if any(c not in ("position", "velocity") for c in constraints):
             raise CLIError(f"--constraints: got {constraints}; expected position and/or velocity.")
     safety = {"n_random": args.n_random, "steps": args.steps, "filters": filters, "env_ids": env_ids,
-              "constraints": constraints}
-    records = run_bench(args.which, args.out, quick=args.quick, progress=progress, safety=safety)
+              "constraints": constraints, "tick_hz": tick_hz}
+    vec = {"n_envs": n_envs}
+    records = run_bench(args.which, args.out, quick=args.quick, progress=progress, safety=safety, env=vec,
+                        filter=vec, train=vec)
     for r in records:
         if not r["name"].startswith("safety/"):
             print(f"{r['name']:<60} {r['value']:>12.4g} {r['unit']}")

@@ -46,11 +46,17 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def run_bench(which: str = "all", out: str | os.PathLike = "bench-out", quick: bool = False,
-              progress=None, safety: dict | None = None) -> list[dict]:
+              progress=None, safety: dict | None = None, env: dict | None = None, filter: dict | None = None,
+              train: dict | None = None) -> list[dict]:
     """Run one part (or ``all``), write ``bench.json`` and ``bench.md`` into ``out``; return the records.
 
-    ``safety``: options for the safety part (``n_random``, ``steps``, ``filters``; see :func:`.safety.run`).
+    ``safety``: options for the safety part (``n_random``, ``steps``, ``filters``, ``env_ids``, ``tick_hz``;
+    see :func:`.safety.run`); ``env``, ``filter``, ``train``: options of those parts (``n_envs``: a list of
+    env counts; see each part's ``run``). Options that are None are left at the part's default.
     """
+    def opts(d: dict | None) -> dict:
+        return {k: v for k, v in (d or {}).items() if v is not None}
+
     from ..errors import InvalidParameterError
 
     parts = PARTS if which == "all" else (which,)
@@ -67,21 +73,20 @@ def run_bench(which: str = "all", out: str | os.PathLike = "bench-out", quick: b
         if part == "filter":
             from .filter import run as run_filter
 
-            recs = run_filter(quick=quick)
+            recs = run_filter(quick=quick, **opts(filter))
         elif part == "env":
             from .env import run as run_env
 
-            recs = run_env(quick=quick)
+            recs = run_env(quick=quick, **opts(env))
         elif part == "train":
             from .train import run as run_train
 
-            recs = run_train(quick=quick)
+            recs = run_train(quick=quick, **opts(train))
         else:
             from .safety import format_table
             from .safety import run as run_safety
 
-            opts = {k: v for k, v in (safety or {}).items() if v is not None}
-            recs, rows = run_safety(quick=quick, progress=progress, **opts)
+            recs, rows = run_safety(quick=quick, progress=progress, **opts(safety))
             md.append("## safety\n\n" + format_table(rows) + "\n")
         for r in recs:
             r["context"] = f"{r.get('context', '')}; {ctx}".lstrip("; ")

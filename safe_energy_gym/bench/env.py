@@ -22,7 +22,11 @@ def _steps_per_second(env, n_steps: int, seed: int = 0) -> float:
     return n_steps / (time.perf_counter() - t0)
 
 
-def run(quick: bool = False, formulation: str = "sampled", repeats: int = 3) -> list[dict]:
+def run(quick: bool = False, formulation: str = "sampled", repeats: int = 3, n_envs=None) -> list[dict]:
+    if n_envs is not None:  # being built (issue 13)
+        from ..errors import InvalidParameterError
+
+        raise InvalidParameterError("--n-envs: not available yet for this benchmark part.")
     """Records: steps/s unfiltered and filtered, their ratio, real-time factor, filter calls/s."""
     from ..wrappers import EnergyCBFSafetyWrapper
 

@@ -22,6 +22,9 @@ FILTERS = {
 }
 
 ENV_IDS = ("safe_energy_gym/Pendulum-v0", "safe_energy_gym/ArmReach-v0", "safe_energy_gym/ChainReach-v0")
+#: the MuJoCo ids of ``bench safety --envs mujoco`` (extra [mujoco])
+MUJOCO_ENV_IDS = ("safe_energy_gym/MujocoArmReach-v0", "safe_energy_gym/MujocoReacher-v5",
+                  "safe_energy_gym/MujocoReacherLowArmature-v5")
 
 
 def n_scales(env_id: str, **env_kwargs) -> int:

@@ -134,7 +134,11 @@ def _batch_record(name, spec, bounds, c, rng, repeats):
             "context": f"numpy-vectorised rows (24) + projection, N = {N} states per batch, per problem"}
 
 
-def run(quick: bool = False) -> list[dict]:
+def run(quick: bool = False, n_envs=None) -> list[dict]:
+    if n_envs is not None:  # being built (issue 13)
+        from ..errors import InvalidParameterError
+
+        raise InvalidParameterError("--n-envs: not available yet for this benchmark part.")
     """Records {"name", "value", "unit", "context"} (unit "us/call")."""
     rng = np.random.default_rng(0)
     n_states = 100 if quick else 400

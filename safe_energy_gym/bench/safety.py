@@ -44,8 +44,12 @@ def run_cell(env_id: str, constraint: str, filter_label: str, plan, steps: int) 
 
 
 def run(quick: bool = False, n_random: int | None = None, steps: int | None = None, filters=None,
-        env_ids=None, constraints=None, seed: int = 0, progress=None) -> tuple[list[dict], list[dict]]:
+        env_ids=None, constraints=None, seed: int = 0, progress=None, tick_hz=None) -> tuple[list[dict], list[dict]]:
     """Run the grid; returns (records for bench.json, table rows)."""
+    if tick_hz is not None:  # being built (issue 11)
+        from ..errors import InvalidParameterError
+
+        raise InvalidParameterError("--tick-hz: not available yet.")
     n_random = (1 if quick else 20) if n_random is None else n_random
     steps = (10 if quick else 100) if steps is None else steps
     filters = list(FILTERS) if filters is None else list(filters)

@@ -26,7 +26,11 @@ def _learner(safety: str, n_envs: int, seed: int):
     return cfg, env, model, tally, callbacks
 
 
-def run(quick: bool = False) -> list[dict]:
+def run(quick: bool = False, n_envs=None) -> list[dict]:
+    if n_envs is not None:  # being built (issue 13)
+        from ..errors import InvalidParameterError
+
+        raise InvalidParameterError("--n-envs: not available yet for this benchmark part.")
     """Records of PPO training throughput with and without the energy filter (see the module docstring)."""
     from ..agents.deps import import_sb3
 
