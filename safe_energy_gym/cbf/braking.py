@@ -14,13 +14,18 @@ and both are monotone in A, so they give one largest admissible A. Any lam_eff i
 guarantee (only h_s(end) >= 0 is needed for safety, and full braking never decreases h_s); the state
 dependent rate lets the agent act freely far from the limit (lam_eff = 1) and approaches the limit
 geometrically near it (lam_eff -> lam), which removes the bang-bang chatter of lam = 1 at the boundary.
+
+Both functions are compiled (:mod:`._jit`): the compiled kernels of the filters call them directly.
 """
 
 from __future__ import annotations
 
 import math
 
+from ._jit import njit
 
+
+@njit
 def decay_target(h0: float, lam: float, h_smooth: float) -> float:
     """(1 - lam_eff) h0 of (S3) (ii), >= 0."""
     if h0 <= 0.0:
@@ -29,6 +34,7 @@ def decay_target(h0: float, lam: float, h_smooth: float) -> float:
     return 0.0 if lam_eff >= 1.0 else (1.0 - lam_eff) * h0
 
 
+@njit
 def max_face_acceleration(d0: float, v0: float, dt: float, a_b: float, eps: float, lam: float,
                           h_smooth: float = math.inf) -> float:
     """Largest worst-case acceleration toward the limit (m/s^2 or rad/s^2) satisfying (S3) (i), (ii).
