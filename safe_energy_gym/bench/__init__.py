@@ -15,6 +15,39 @@ from pathlib import Path
 PARTS = ("filter", "env", "train", "safety")
 
 
+def _mujoco_safety(env_ids, quick: bool, sopts: dict, progress=None) -> tuple[list[dict], list[dict]]:
+    """``bench safety --envs mujoco``: the MuJoCo ids' adversarial episodes
+    (:func:`safe_energy_gym.mujoco.bench.safety_records`: corner and random scales, filtered at every
+    physics step, and unfiltered), as records and as rows of the safety table. Needs the [mujoco] extra."""
+    from ..errors import InvalidParameterError
+
+    try:
+        from ..mujoco.bench import safety_records
+    except ImportError as exc:  # mujoco missing
+        raise InvalidParameterError(
+            f"bench safety --envs mujoco: {exc}; install the extra: pip install \"safe-energy-gym[mujoco]\"."
+        ) from None
+    steps = sopts.get("steps", 15 if quick else 50)
+    n_random = sopts.get("n_random", 1 if quick else 2)
+    recs, rows = [], []
+    for env_id in env_ids:
+        got = safety_records(env_id, steps=steps, n_random=n_random)
+        recs += [{**r, "context": str(r["context"])} for r in got]
+        name = env_id.split("/")[-1]
+        for label in ("unfiltered", "filtered"):
+            v = {r["name"].rsplit("/", 1)[-1]: r["value"] for r in got if f"/{label}/" in r["name"]}
+            row = {"env": name, "constraint": "task box + joint range" if "Reacher" in name else "task box",
+                   "filter": "sampled/closed-form (every physics step)" if label == "filtered" else "none",
+                   "episodes": int(v["episodes"]), "violating_episodes": int(v["violating_episodes"]),
+                   "steps": int(v["ticks"]), "violating_steps": int(v["violation_ticks"]), "h_min": float("nan"),
+                   "peak_torque": v["peak_torque"], "intervention_rate": v["intervention_ticks"] / max(v["ticks"], 1),
+                   "uncertified_ticks": int(v["uncertified_ticks"]), "fallbacks": 0}
+            rows.append(row)
+            if progress is not None:
+                progress(row)
+    return recs, rows
+
+
 def machine() -> str:
     """CPU, cores, Python and package versions, for the records' context."""
     import gymnasium
@@ -58,6 +91,7 @@ def run_bench(which: str = "all", out: str | os.PathLike = "bench-out", quick: b
         return {k: v for k, v in (d or {}).items() if v is not None}
 
     from ..errors import InvalidParameterError
+    from .episodes import MUJOCO_ENV_IDS
 
     parts = PARTS if which == "all" else (which,)
     if any(p not in PARTS for p in parts):
@@ -86,7 +120,15 @@ def run_bench(which: str = "all", out: str | os.PathLike = "bench-out", quick: b
             from .safety import format_table
             from .safety import run as run_safety
 
-            recs, rows = run_safety(quick=quick, progress=progress, **opts(safety))
+            sopts = opts(safety)
+            mj_ids = [e for e in sopts.get("env_ids", []) if e in MUJOCO_ENV_IDS]
+            if mj_ids:
+                sopts["env_ids"] = [e for e in sopts["env_ids"] if e not in MUJOCO_ENV_IDS]
+            recs, rows = ([], []) if mj_ids and not sopts["env_ids"] else run_safety(quick=quick, progress=progress, **sopts)
+            if mj_ids:
+                mj_recs, mj_rows = _mujoco_safety(mj_ids, quick, sopts, progress)
+                recs += mj_recs
+                rows += mj_rows
             md.append("## safety\n\n" + format_table(rows) + "\n")
         for r in recs:
             r["context"] = f"{r.get('context', '')}; {ctx}".lstrip("; ")
