@@ -1,0 +1,362 @@
+"""SB3 on Gymnasium vector envs: :class:`GymnasiumVecEnv`, a stable-baselines3 ``VecEnv`` over any
+``gymnasium.vector.VectorEnv`` (the native ``gym.make_vec(..., vectorization_mode="vector_entry_point")``
+envs, ``SyncVectorEnv``, ``AsyncVectorEnv``, or a ``VectorWrapper`` of one).
+
+What SB3 expects of a ``VecEnv`` and a Gymnasium 1.x vector env does differently:
+
+- **Auto-reset.** SB3 resets a finished env inside the same ``step``: the returned observation is the next
+  episode's first one and the final one is in ``info["terminal_observation"]``. Gymnasium's
+  ``metadata["autoreset_mode"]`` says how the vector env does it: ``SAME_STEP`` (the final observation and
+  info are in ``infos["final_obs"]`` / ``infos["final_info"]``; used as given) or ``NEXT_STEP`` (default;
+  the step after a done would be a reset step that ignores the action and returns reward 0) and ``DISABLED``:
+  for both the adapter resets the finished envs at once with ``reset(options={"reset_mask": dones})``, so
+  SB3 never sees a reset step.
+- **Infos.** Gymnasium returns one dict of per-env arrays (with ``_key`` masks, nested for dict values such
+  as ``info["safety"]``); SB3 and the callbacks of :mod:`~safe_energy_gym.agents.callbacks` read one dict
+  per env. :func:`split_vector_infos` converts (numpy scalars become Python scalars; per-env rows of arrays
+  stay arrays, e.g. ``u_applied`` of shape (n,)); values that are not per-env arrays (strings such as
+  ``safety["solver"]``) are given to every env. ``info["TimeLimit.truncated"]`` is ``truncated and not
+  terminated`` as in SB3's ``DummyVecEnv``; the info of a reset is in :attr:`GymnasiumVecEnv.reset_infos`.
+- **Episode statistics (Monitor-equivalent).** Each env's return, length and time are tallied and at its
+  episode's end ``info["episode"] = {"r", "l", "t", "episode_cost", "episode_violation_ticks",
+  "episode_interventions"}`` (exactly what ``Monitor(env, info_keywords=EPISODE_INFO_KEYS)`` writes, so
+  SB3's ``ep_info_buffer``, the ``safety/ep_cost_mean`` tag and ``SafetyEvalCallback`` work unchanged).
+  The episode-cost keys of :mod:`safe_energy_gym.episode_cost` are in every step's info (the running totals,
+  like :class:`~safe_energy_gym.episode_cost.EpisodeCostWrapper`; taken from the env's info where it has
+  them). With ``monitor_dir`` one SB3 Monitor CSV per env is written (``<dir>/<i>.monitor.csv``, the same
+  files as ``Monitor(env, filename=<dir>/<i>)``).
+- **Seeding.** ``seed(s)`` (SB3: env i gets ``s + i`` at the next ``reset()``) resets the vector env with
+  ``seed=s``, which Gymnasium defines as ``s + i`` for env i (a list where the seeds are not consecutive).
+
+``make_vector_env(env_id, n_envs, ...)`` builds the native vector env of an id (asking for ``SAME_STEP``
+where its vector entry point takes ``autoreset_mode``); :func:`has_vector_entry_point` says whether an id has
+one. Importing this module imports stable-baselines3 (the ``train`` extra).
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+
+from ..episode_cost import EPISODE_INFO_KEYS
+from ..errors import InvalidParameterError
+from .deps import import_sb3
+
+import_sb3(threads=0)  # (0: leave torch's thread count as the caller set it)
+from stable_baselines3.common.monitor import Monitor, ResultsWriter  # noqa: E402
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv  # noqa: E402
+
+__all__ = ["GymnasiumVecEnv", "autoreset_mode_of", "has_vector_entry_point", "make_vector_env",
+           "split_vector_infos"]
+
+
+def autoreset_mode_of(venv: gym.vector.VectorEnv) -> AutoresetMode:
+    """The vector env's declared ``metadata["autoreset_mode"]`` (Gymnasium's default ``NEXT_STEP`` if absent)."""
+    mode = (getattr(venv, "metadata", None) or {}).get("autoreset_mode", AutoresetMode.NEXT_STEP)
+    try:
+        return AutoresetMode(mode)
+    except ValueError as exc:
+        raise InvalidParameterError(
+            f"metadata['autoreset_mode']: got {mode!r}; expected one of {[m.value for m in AutoresetMode]} "
+            "(gymnasium.vector.AutoresetMode)."
+        ) from exc
+
+
+def _to_python(value: Any) -> Any:
+    """A numpy scalar as a Python scalar (``bool(np.True_)`` etc.); anything else unchanged."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def split_vector_infos(infos: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
+    """Gymnasium's batched ``infos`` (per-env arrays with ``_key`` masks) as ``num_envs`` per-env dicts.
+
+    A key whose mask ``_key`` is present goes only to the envs where the mask is True; a numpy array with
+    ``num_envs`` rows (an object array too) gives env i its row i; a nested dict is split the same way; any
+    other value (e.g. a string) is given to every env. ``final_obs`` / ``final_info`` are left out (the
+    adapter reads them itself).
+    """
+    out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+    for key, value in infos.items():
+        if key.startswith("_") or key in ("final_obs", "final_info"):
+            continue
+        mask = infos.get(f"_{key}")
+        envs = range(num_envs) if mask is None else np.flatnonzero(np.asarray(mask))
+        if isinstance(value, dict):
+            rows = split_vector_infos(value, num_envs)
+            for i in envs:
+                out[i][key] = rows[i]
+        elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == num_envs:
+            for i in envs:
+                row = value[i]
+                out[i][key] = row.copy() if isinstance(row, np.ndarray) else _to_python(row)
+        else:
+            for i in envs:
+                out[i][key] = _to_python(value)
+    return out
+
+
+def _obs_row(obs: Any, i: int) -> Any:
+    """Env ``i``'s observation out of a batched one (an array, or a dict of arrays for Dict spaces)."""
+    if isinstance(obs, dict):
+        return {k: _obs_row(v, i) for k, v in obs.items()}
+    if isinstance(obs, tuple):
+        return tuple(_obs_row(v, i) for v in obs)
+    return np.array(obs[i], copy=True)
+
+
+def _obs_copy(obs: Any) -> Any:
+    if isinstance(obs, dict):
+        return {k: _obs_copy(v) for k, v in obs.items()}
+    if isinstance(obs, tuple):
+        return tuple(_obs_copy(v) for v in obs)
+    return np.array(obs, copy=True)
+
+
+class GymnasiumVecEnv(VecEnv):
+    """An SB3 ``VecEnv`` over the Gymnasium vector env ``venv`` (see the module doc for the semantics).
+
+    ``monitor_dir``: write one SB3 Monitor CSV per env there (``append_monitor``: append to existing ones,
+    as on ``train --resume``); ``env_id``: the CSV header's env id (default ``venv.spec.id``);
+    ``info_keywords``: the info keys copied into ``info["episode"]`` and the CSV rows at an episode's end
+    (default: the episode-cost keys). Closing the adapter closes ``venv``.
+    """
+
+    def __init__(self, venv: gym.vector.VectorEnv, monitor_dir: str | Path | None = None,
+                 append_monitor: bool = False, env_id: str | None = None,
+                 info_keywords: Sequence[str] = EPISODE_INFO_KEYS) -> None:
+        if not isinstance(venv, gym.vector.VectorEnv):
+            raise InvalidParameterError(
+                f"GymnasiumVecEnv: got {type(venv).__name__}; expected a gymnasium.vector.VectorEnv (e.g. "
+                "gym.make_vec(id, num_envs=N)); wrap a single gymnasium.Env in SB3's DummyVecEnv instead."
+            )
+        self.venv = venv
+        self.autoreset_mode = autoreset_mode_of(venv)
+        self.info_keywords = tuple(info_keywords)
+        n = int(venv.num_envs)
+        super().__init__(n, venv.single_observation_space, venv.single_action_space)
+        self._actions: np.ndarray | None = None
+        self._returns = np.zeros(n, dtype=np.float64)
+        self._lengths = np.zeros(n, dtype=np.int64)
+        self._tally = {k: np.zeros(n, dtype=np.float64) for k in EPISODE_INFO_KEYS}
+        self._t_start = time.time()
+        self._writers: list[ResultsWriter] | None = None
+        if monitor_dir is not None:
+            monitor_dir = Path(monitor_dir)
+            monitor_dir.mkdir(parents=True, exist_ok=True)
+            spec = getattr(venv, "spec", None)
+            header_id = env_id if env_id is not None else (spec.id if spec is not None else None)
+            self._writers = [ResultsWriter(str(monitor_dir / str(i)),
+                                           header={"t_start": self._t_start, "env_id": str(header_id)},
+                                           extra_keys=self.info_keywords, override_existing=not append_monitor)
+                             for i in range(n)]
+
+    # -- stepping ------------------------------------------------------------------------------------------
+
+    def reset(self) -> Any:
+        """Reset every env (with the seeds of :meth:`seed` and the options of ``set_options``, once)."""
+        seeds = list(self._seeds)
+        kwargs: dict[str, Any] = {}
+        if all(s is not None for s in seeds):
+            consecutive = all(s == seeds[0] + i for i, s in enumerate(seeds))  # type: ignore[operator]
+            kwargs["seed"] = int(seeds[0]) if consecutive else [int(s) for s in seeds]  # type: ignore[arg-type]
+        elif any(s is not None for s in seeds):
+            kwargs["seed"] = seeds
+        options = self._options[0] if self._options else {}
+        if any(o != options for o in self._options):
+            raise InvalidParameterError(
+                "GymnasiumVecEnv.set_options: got different options per env; a Gymnasium vector env takes "
+                "one options dict for all envs: pass a single dict."
+            )
+        if options:
+            kwargs["options"] = dict(options)
+        obs, infos = self.venv.reset(**kwargs)
+        self.reset_infos = split_vector_infos(infos, self.num_envs)
+        self._reset_seeds()
+        self._reset_options()
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
+        for v in self._tally.values():
+            v[:] = 0.0
+        return _obs_copy(obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> Any:
+        if self._actions is None:
+            raise RuntimeError("GymnasiumVecEnv.step_wait: no actions; call step_async(actions) (or step) first.")
+        actions, self._actions = self._actions, None
+        obs, rewards, terminated, truncated, infos = self.venv.step(actions)
+        terminated = np.asarray(terminated, dtype=bool)
+        truncated = np.asarray(truncated, dtype=bool)
+        rewards = np.asarray(rewards, dtype=np.float64)  # tallied in float64, as Monitor does; SB3 gets float32
+        dones = terminated | truncated
+        per_env = split_vector_infos(infos, self.num_envs)
+        done_idx = np.flatnonzero(dones)
+        terminal: dict[int, Any] = {}
+        if done_idx.size:
+            if self.autoreset_mode == AutoresetMode.SAME_STEP:
+                final_obs = infos.get("final_obs")
+                if final_obs is None:
+                    raise RuntimeError(
+                        f"{type(self.venv.unwrapped).__name__} declares autoreset_mode SAME_STEP but a step with "
+                        "finished envs has no infos['final_obs']; fix the vector env's step."
+                    )
+                final_info = split_vector_infos(infos.get("final_info", {}), self.num_envs)
+                for i in done_idx:
+                    terminal[i] = (_obs_row(final_obs, i) if isinstance(final_obs, (dict, tuple))
+                                   else _obs_copy(final_obs[i]))
+                    self.reset_infos[i] = per_env[i]
+                    per_env[i] = final_info[i]
+            else:  # NEXT_STEP / DISABLED: reset the finished envs now, so SB3 never sees a reset step
+                for i in done_idx:
+                    terminal[i] = _obs_row(obs, i)
+                obs, reset_infos = self.venv.reset(options={"reset_mask": dones.copy()})
+                reset_rows = split_vector_infos(reset_infos, self.num_envs)
+                for i in done_idx:
+                    self.reset_infos[i] = reset_rows[i]
+        self._record(rewards, dones, per_env)
+        for i, info in enumerate(per_env):
+            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            if dones[i]:
+                info["terminal_observation"] = terminal[i]
+        return _obs_copy(obs), rewards.astype(np.float32), dones, per_env
+
+    def _record(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """Monitor-equivalent tallies: running episode costs into every info, ``info["episode"]`` at the end."""
+        self._returns += rewards
+        self._lengths += 1
+        cost, ticks, interventions = (self._tally[k] for k in EPISODE_INFO_KEYS)
+        for i, info in enumerate(infos):
+            cost[i] += float(info.get("cost", 0.0))
+            ticks[i] += int(info.get("violation_ticks", 0))
+            safety = info.get("safety")
+            if isinstance(safety, dict) and safety.get("intervened"):
+                interventions[i] += 1
+            info.setdefault("episode_cost", float(cost[i]))
+            info.setdefault("episode_violation_ticks", int(ticks[i]))
+            info.setdefault("episode_interventions", int(interventions[i]))
+            if not dones[i]:
+                continue
+            ep = {"r": round(float(self._returns[i]), 6), "l": int(self._lengths[i]),
+                  "t": round(time.time() - self._t_start, 6)}
+            for key in self.info_keywords:
+                if key not in info:
+                    raise KeyError(f"GymnasiumVecEnv: info_keywords names {key!r}, which the final step's info of "
+                                   f"env {i} lacks (it has {sorted(info)}); drop it from info_keywords.")
+                ep[key] = info[key]
+            if self._writers is not None:
+                self._writers[i].write_row(ep)
+            info["episode"] = ep
+            self._returns[i] = 0.0
+            self._lengths[i] = 0
+            for v in self._tally.values():
+                v[i] = 0.0
+
+    def close(self) -> None:
+        if self._writers is not None:
+            for w in self._writers:
+                w.close()
+            self._writers = None
+        self.venv.close()
+
+    # -- attributes and methods of the envs ---------------------------------------------------------------
+
+    def _per_env(self, what: str | None = None) -> Any:
+        """The ``SyncVectorEnv`` / ``AsyncVectorEnv`` under ``venv`` (with get_attr/set_attr/call); None if
+        there is none, or (``what``: the call that needs one) an AttributeError naming ``what``."""
+        base = self.venv.unwrapped
+        if all(hasattr(base, m) for m in ("get_attr", "set_attr", "call")):
+            return base
+        if what is not None:
+            raise AttributeError(
+                f"GymnasiumVecEnv.{what}: {type(base).__name__} is one batched env with no per-env attributes or "
+                "methods; use the vector env itself (adapter.venv) instead."
+            )
+        return None
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        """The attribute of each env in ``indices`` (a native vector env: its own attribute, for every index)."""
+        idx = self._get_indices(indices)
+        base = self._per_env()
+        if base is not None:
+            values = base.get_attr(attr_name)
+            return [values[i] for i in idx]
+        value = getattr(self.venv, attr_name)
+        return [value for _ in idx]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        base = self._per_env(f"set_attr({attr_name!r})")
+        idx = self._get_indices(indices)
+        current = list(base.get_attr(attr_name)) if len(idx) < self.num_envs else [None] * self.num_envs
+        for i in idx:
+            current[i] = value
+        base.set_attr(attr_name, current)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list:
+        base = self._per_env(f"env_method({method_name!r})")
+        idx = self._get_indices(indices)
+        values = base.call(method_name, *method_args, **method_kwargs)
+        return [values[i] for i in idx]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: Any = None) -> list[bool]:
+        """``Monitor``: True (the adapter writes the Monitor's episode stats); else per sub-env where there are
+        sub-envs, False for a native vector env."""
+        from stable_baselines3.common.env_util import is_wrapped
+
+        idx = self._get_indices(indices)
+        if issubclass(wrapper_class, Monitor):
+            return [True for _ in idx]
+        envs = getattr(self.venv.unwrapped, "envs", None)
+        if envs is None:
+            return [False for _ in idx]
+        return [is_wrapped(envs[i], wrapper_class) for i in idx]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None for _ in range(self.num_envs)]
+        frames = self.venv.render()
+        if frames is None:
+            return [None for _ in range(self.num_envs)]
+        return list(frames)
+
+
+def has_vector_entry_point(env_id: str) -> bool:
+    """True if ``env_id`` is registered with a ``vector_entry_point`` (so ``gym.make_vec(..., "vector_entry_point")``
+    can build its native vector env)."""
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error:
+        return False
+    return spec.vector_entry_point is not None
+
+
+def make_vector_env(env_id: str, n_envs: int, **env_kwargs: Any) -> gym.vector.VectorEnv:
+    """``gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)``, asking
+    for ``autoreset_mode=SAME_STEP`` where the vector entry point takes that keyword (the adapter handles either)."""
+    from gymnasium.envs.registration import load_env_creator
+
+    spec = gym.spec(env_id)
+    if spec.vector_entry_point is None:
+        raise InvalidParameterError(
+            f"{env_id} has no vector_entry_point (no native vector env); use SB3's DummyVecEnv of scalar envs "
+            "(train --vec dummy) or gym.make_vec(..., vectorization_mode='sync')."
+        )
+    creator = spec.vector_entry_point
+    if isinstance(creator, str):
+        creator = load_env_creator(creator)
+    kwargs = dict(env_kwargs)
+    try:
+        params = inspect.signature(creator).parameters
+    except (TypeError, ValueError):
+        params = {}
+    if "autoreset_mode" in params and "autoreset_mode" not in kwargs:
+        kwargs["autoreset_mode"] = AutoresetMode.SAME_STEP
+    return gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kwargs)
