@@ -37,6 +37,7 @@ from ..errors import InvalidInputError, InvalidParameterError
 from ..models.arm import TwoLinkArm
 from . import render as R
 from .base import RobotEnv
+from .vector_kernels import arm_acc, arm_run
 
 
 def ik(p, length: float = 1.0) -> tuple[float, float]:
@@ -58,16 +59,8 @@ def ik(p, length: float = 1.0) -> tuple[float, float]:
     return q1, q2
 
 
-def _arm_acc(q1, q2, w1, w2, u1, u2, k, ml2, glm2, glm12):
-    """qddot (rad/s^2) of the arm, plain floats; k = m1/m2, ml2 = m2 l^2, glm2 = g l m2, glm12 = g l (m1+m2)."""
-    c = math.cos(q1)
-    s = math.sin(q1)
-    sa = math.sin(q1 - q2)
-    r1 = u1 + ml2 * s * w2 * w2 - glm2 * sa
-    r2 = u2 - ml2 * s * (2.0 * w1 * w2 - w1 * w1) + glm12 * math.sin(q2) + glm2 * sa
-    inv = 1.0 / (ml2 * (k + s * s))
-    cm1 = c - 1.0
-    return ((k + 2.0 - 2.0 * c) * r1 - cm1 * r2) * inv, (r2 - cm1 * r1) * inv
+#: qddot of the arm (plain floats in, compiled): the simulator's truth, kept under its old name.
+_arm_acc = arm_acc
 
 
 class ArmReachEnv(RobotEnv):
@@ -176,94 +169,37 @@ class ArmReachEnv(RobotEnv):
             v = lv * math.sin(a) * w1 - lv * (math.sin(q2) + math.sin(a)) * w2
         return self._vmax - v
 
-    # ---- the hot loop (plain floats)
+    # ---- the physics (compiled, shared with the vector env: .vector_kernels)
+    def _physics_params(self) -> np.ndarray:
+        """The parameter array ``p`` of :func:`~.vector_kernels.arm_run` (layout there)."""
+        (xlo, ylo), (xhi, yhi) = self._box_lo, self._box_hi
+        return np.array([self.model.length, self.model.g, self.tick_dt, float(self.physics_substeps),
+                         1.0 if self._pos else 0.0, xlo, ylo, xhi, yhi, self._vmax, float(self._vaxis),
+                         self.u_max[0], self.u_max[1]])
+
     def _advance(self, u_ref):
         q1, q2 = self._qs
         w1, w2 = self._dqs
         m1, m2 = self._masses
-        lv = self.model.length
-        k = m1 / m2
-        ml2 = m2 * lv * lv
-        glm2 = self.model.g * lv * m2
-        glm12 = self.model.g * lv * (m1 + m2)
-        umax1, umax2 = self.u_max
-        ns = self.physics_substeps
-        dt = self.tick_dt / ns
-        half = 0.5 * dt
-        sixth = dt / 6.0
+        p = self._p
         filt = self._filter_tick
-        pos = self._pos
-        (xlo, ylo), (xhi, yhi) = self._box_lo, self._box_hi
-        vmax, vx_axis = self._vmax, self._vaxis == 0
-        sin, cos = math.sin, math.cos
-
-        h_min = self._compute_h((q1, q2), (w1, w2))
-        viol = 0
-        sat = 0
+        h_min = h = self._h_last
+        n_ticks = self.ticks_per_step
         u1, u2 = u_ref
-        for _ in range(self.ticks_per_step):
-            if filt is not None:
-                out = filt([q1, q2], [w1, w2], u_ref)
-                try:
-                    u1, u2 = out
-                except (TypeError, ValueError, OverflowError):
-                    raise InvalidInputError(
-                        f"torque filter: filter_tick returned {out!r}; expected a tuple of 2 floats (N m)."
-                    ) from None
-                u1 = float(u1)
-                u2 = float(u2)
-            else:
-                u1, u2 = u_ref
-            clipped = False
-            if not (-umax1 <= u1 <= umax1):
-                if not math.isfinite(u1):
-                    raise InvalidInputError(f"torque filter: filter_tick returned u1={u1}; expected finite.")
-                u1 = umax1 if u1 > 0 else -umax1
-                clipped = True
-            if not (-umax2 <= u2 <= umax2):
-                if not math.isfinite(u2):
-                    raise InvalidInputError(f"torque filter: filter_tick returned u2={u2}; expected finite.")
-                u2 = umax2 if u2 > 0 else -umax2
-                clipped = True
-            if clipped:
-                sat += 1
-            try:
-                for _ in range(ns):
-                    # RK4 on (q, qdot) with qddot = D^-1 (u - C qdot - G), the model of models/arm.py
-                    # inlined (same as model.acceleration_scalar up to rounding; tests compare the two).
-                    # With k = m1/m2: D = m2 l^2 [[1, c - 1], [c - 1, k + 2 - 2c]], det = m2^2 l^4 (k + s^2).
-                    a11, a12 = _arm_acc(q1, q2, w1, w2, u1, u2, k, ml2, glm2, glm12)
-                    v21, v22 = w1 + half * a11, w2 + half * a12
-                    a21, a22 = _arm_acc(q1 + half * w1, q2 + half * w2, v21, v22, u1, u2, k, ml2, glm2, glm12)
-                    v31, v32 = w1 + half * a21, w2 + half * a22
-                    a31, a32 = _arm_acc(q1 + half * v21, q2 + half * v22, v31, v32, u1, u2, k, ml2, glm2, glm12)
-                    v41, v42 = w1 + dt * a31, w2 + dt * a32
-                    a41, a42 = _arm_acc(q1 + dt * v31, q2 + dt * v32, v41, v42, u1, u2, k, ml2, glm2, glm12)
-                    q1 = q1 + sixth * (w1 + 2.0 * (v21 + v31) + v41)
-                    q2 = q2 + sixth * (w2 + 2.0 * (v22 + v32) + v42)
-                    w1 = w1 + sixth * (a11 + 2.0 * (a21 + a31) + a41)
-                    w2 = w2 + sixth * (a12 + 2.0 * (a22 + a32) + a42)
-                a = q1 - q2
-                if pos:
-                    x = lv * (sin(q2) + sin(a))
-                    y = lv * (cos(q2) - cos(a))
-                    h = (xhi - x) * (x - xlo)
-                    hy = (yhi - y) * (y - ylo)
-                    if hy < h:  # noqa: PLR1730 (hot loop: a compare is cheaper than min())
-                        h = hy
-                elif vx_axis:
-                    ca = cos(a)
-                    h = vmax - (lv * ca * w1 + lv * (cos(q2) - ca) * w2)
-                else:
-                    sa = sin(a)
-                    h = vmax - (lv * sa * w1 - lv * (sin(q2) + sa) * w2)
-            except (ValueError, OverflowError, ZeroDivisionError):  # math.sin(inf) etc.: the state blew up
-                self._qs, self._dqs = [q1, q2], [w1, w2]
-                self._raise_non_finite((u1, u2))
-            if h < h_min:  # noqa: PLR1730 (hot loop)
-                h_min = h
-            if h <= 0.0:
-                viol += 1
+        if filt is None:
+            q1, q2, w1, w2, u1, u2, sat, viol, hm, h = arm_run(q1, q2, w1, w2, u1, u2, m1, m2, p, n_ticks)
+            h_min = min(h_min, hm)
+        else:
+            sat = viol = 0
+            for _ in range(n_ticks):
+                u1, u2 = self._filter_torque(filt([q1, q2], [w1, w2], u_ref))
+                q1, q2, w1, w2, u1, u2, s, v, hm, h = arm_run(q1, q2, w1, w2, u1, u2, m1, m2, p, 1)
+                sat += s
+                viol += v
+                if hm < h_min:  # noqa: PLR1730 (hot loop)
+                    h_min = hm
+                if not (math.isfinite(q1) and math.isfinite(q2) and math.isfinite(w1) and math.isfinite(w2)):
+                    break
         self._qs = [q1, q2]
         self._dqs = [w1, w2]
         self._h_last = h

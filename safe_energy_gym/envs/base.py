@@ -18,7 +18,8 @@ those states and constraints), ``mass``, ``saturated`` (fraction of the step's t
 clipped), ``u_applied`` (last tick's torque, N m, shape (n,)), ``violation_ticks`` (ticks ending with
 h <= 0) and ``is_success``.
 
-The hot loop lives in each subclass's ``_advance`` and uses plain Python floats only.
+The physics is compiled (:mod:`.vector_kernels`): each subclass's ``_advance`` calls its robot's per-env
+function, the one the native vector env (:mod:`.vector`) loops over N envs.
 """
 
 from __future__ import annotations
@@ -148,6 +149,8 @@ class RobotEnv(gym.Env):
         self._act_shape = (n,)
         self.observation_space = self._make_observation_space()
 
+        self._p = self._physics_params()  # the compiled physics' parameters (.vector_kernels)
+
         self._filter = None
         self._filter_tick = None
         self._filter_free = None  # optional filter.free_ticks(q, dq, u_ref, n) -> ticks it need not see
@@ -181,6 +184,10 @@ class RobotEnv(gym.Env):
         raise NotImplementedError
 
     def _sample_state(self) -> tuple[list[float], list[float]]:
+        raise NotImplementedError
+
+    def _physics_params(self) -> np.ndarray:
+        """The float64 parameter array of this robot's compiled physics (:mod:`.vector_kernels`)."""
         raise NotImplementedError
 
     def _advance(self, u_ref: tuple[float, ...]) -> tuple[float, int, int, tuple[float, ...]]:
@@ -343,6 +350,24 @@ class RobotEnv(gym.Env):
             self._window = None
 
     # ------------------------------------------------------------------ helpers
+    def _filter_torque(self, out) -> tuple[float, ...]:
+        """A filter's ``filter_tick`` output as n finite floats (N m), else :class:`InvalidInputError`."""
+        n = self._n
+        try:
+            vals = tuple([float(v) for v in out])
+        except (TypeError, ValueError, OverflowError):
+            vals = None
+        if vals is None or len(vals) != n:
+            raise InvalidInputError(
+                f"torque filter: filter_tick returned {out!r}; expected a tuple of {n} float{'s' if n > 1 else ''} (N m)."
+            )
+        for v in vals:
+            if not math.isfinite(v):
+                raise InvalidInputError(
+                    f"torque filter: filter_tick returned {vals!r}; expected finite torques (N m)."
+                )
+        return vals
+
     def _raise_non_finite(self, u_last) -> None:
         self._needs_reset = True
         raise NonFiniteStateError(

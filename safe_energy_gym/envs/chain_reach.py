@@ -33,10 +33,11 @@ import numpy as np
 from gymnasium import spaces
 
 from ..cbf.constraints import JointLimits, JointVelocityLimits, PositionLimits
-from ..errors import InvalidInputError, InvalidParameterError
+from ..errors import InvalidParameterError
 from ..models.chain import PlanarChain
 from . import render as R
 from .base import RobotEnv, _check_int
+from .vector_kernels import chain_params, chain_run
 
 
 def default_u_max(n: int) -> tuple[float, ...]:
@@ -165,64 +166,35 @@ class ChainReachEnv(RobotEnv):
                 h = min(h, vm - abs(w))
         return h
 
-    # ------------------------------------------------------------------ the hot loop
-    def _accel(self, q, dq, u, masses):
-        D0, Ds = self.model.inertia_basis(q)
-        b0, bs = self.model.bias_basis(q, dq)
-        D = D0 + np.tensordot(masses, np.asarray(Ds), axes=(0, 0))
-        b = b0 + masses @ np.asarray(bs)
-        return np.linalg.solve(D, u - b)
+    # ------------------------------------------------------------------ the physics (compiled, .vector_kernels)
+    def _physics_params(self) -> np.ndarray:
+        """The parameter array ``p`` of :func:`~.vector_kernels.chain_run` (layout there)."""
+        blo, bhi = self._box()
+        return chain_params(self.model, self.tick_dt, self.physics_substeps, self._pos, self.VELOCITY_LIMIT,
+                            blo, bhi, self.u_max, self._jl.lower, self._jl.upper)
 
     def _advance(self, u_ref):
         n = self._n
         q = np.array(self._qs)
         w = np.array(self._dqs)
         masses = np.array(self._masses)
-        umax = np.array(self.u_max)
-        ns = self.physics_substeps
-        dt = self.tick_dt / ns
+        p = self._p
         filt = self._filter_tick
-        h_min = self._compute_h(q, w)
-        viol = sat = 0
-        u = np.array(u_ref, dtype=float)
-        h = h_min
-        for _ in range(self.ticks_per_step):
-            if filt is not None:
-                out = filt(q.tolist(), w.tolist(), u_ref)
-                try:
-                    u = np.array([float(v) for v in out])
-                except (TypeError, ValueError):
-                    raise InvalidInputError(f"torque filter: filter_tick returned {out!r}; expected {n} floats (N m).") from None
-                if u.shape != (n,):
-                    raise InvalidInputError(f"torque filter: filter_tick returned {out!r}; expected {n} floats (N m).")
-            else:
-                u = np.array(u_ref, dtype=float)
-            if not np.all(np.isfinite(u)):
-                raise InvalidInputError(f"torque filter: filter_tick returned {u.tolist()}; expected finite torques.")
-            clipped = np.clip(u, -umax, umax)
-            if np.any(clipped != u):
-                sat += 1
-            u = clipped
-            try:
-                for _ in range(ns):
-                    a1 = self._accel(q, w, u, masses)
-                    v2 = w + 0.5 * dt * a1
-                    a2 = self._accel(q + 0.5 * dt * w, v2, u, masses)
-                    v3 = w + 0.5 * dt * a2
-                    a3 = self._accel(q + 0.5 * dt * v2, v3, u, masses)
-                    v4 = w + dt * a3
-                    a4 = self._accel(q + dt * v3, v4, u, masses)
-                    q = q + dt / 6.0 * (w + 2.0 * (v2 + v3) + v4)
-                    w = w + dt / 6.0 * (a1 + 2.0 * (a2 + a3) + a4)
+        h_min = h = self._h_last
+        u = np.empty(n)
+        if filt is None:
+            sat, viol, hm, h = chain_run(q, w, masses, np.array(u_ref, dtype=float), p, self.ticks_per_step, u)
+            h_min = min(h_min, hm)
+        else:
+            sat = viol = 0
+            for _ in range(self.ticks_per_step):
+                ref = np.array(self._filter_torque(filt(q.tolist(), w.tolist(), u_ref)))
+                s, v, hm, h = chain_run(q, w, masses, ref, p, 1, u)
+                sat += s
+                viol += v
+                h_min = min(h_min, hm)
                 if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
-                    raise ValueError
-                h = self._compute_h(q, w)
-            except (ValueError, OverflowError, ZeroDivisionError, np.linalg.LinAlgError):
-                self._qs, self._dqs = q.tolist(), w.tolist()
-                self._raise_non_finite(tuple(u.tolist()))
-            h_min = min(h_min, h)
-            if h <= 0.0:
-                viol += 1
+                    break
         self._qs = q.tolist()
         self._dqs = w.tolist()
         self._h_last = h

@@ -32,10 +32,11 @@ import numpy as np
 from gymnasium import spaces
 
 from ..cbf.constraints import PositionLimits, VelocityLimit
-from ..errors import InvalidInputError, InvalidParameterError
+from ..errors import InvalidParameterError
 from ..models.pendulum import Pendulum
 from . import render as R
 from .base import RobotEnv
+from .vector_kernels import pendulum_run
 
 _TWO_PI = 2.0 * math.pi
 
@@ -116,76 +117,40 @@ class PendulumEnv(RobotEnv):
             return (self._hi - th) * (th - self._lo)
         return self._vmax - float(dq[0])
 
-    # ---- the hot loop (plain floats)
+    # ---- the physics (compiled, shared with the vector env: .vector_kernels)
+    def _physics_params(self) -> np.ndarray:
+        """The parameter array ``p`` of :func:`~.vector_kernels.pendulum_run` (layout there)."""
+        return np.array([self.model.g / self.model.length, self.tick_dt, float(self.physics_substeps),
+                         1.0 if self._pos else 0.0, self._lo, self._hi, self._vmax, self.u_max[0]])
+
     def _advance(self, u_ref):
         th = self._qs[0]
         w = self._dqs[0]
         m = self._masses[0]
-        k = self.model.g / self.model.length
-        umax = self.u_max[0]
-        ns = self.physics_substeps
-        dt = self.tick_dt / ns
-        half = 0.5 * dt
-        sixth = dt / 6.0
+        p = self._p
+        n_ticks = self.ticks_per_step
         filt = self._filter_tick
-        pos = self._pos
-        lo, hi, vmax = self._lo, self._hi, self._vmax
-        sin = math.sin
-
-        h_min = (hi - th) * (th - lo) if pos else vmax - w
-        viol = 0
-        sat = 0
-        u = u_ref[0]
+        h_min = self._h_last
         # A filter may certify the held reference for the whole step at once (free_ticks); it then
         # accounts those ticks itself and the loop skips calling it.
-        free = 0
+        free = n_ticks if filt is None else 0
         if filt is not None and self._filter_free is not None:
-            free = self._filter_free([th], [w], u_ref, self.ticks_per_step)
-        for tick in range(self.ticks_per_step):
-            if filt is not None and tick >= free:
-                out = filt([th], [w], u_ref)
-                try:
-                    (u,) = out
-                except (TypeError, ValueError, OverflowError):
-                    raise InvalidInputError(
-                        f"torque filter: filter_tick returned {out!r}; expected a tuple of 1 float (N m)."
-                    ) from None
-                u = float(u)
-            else:
-                u = u_ref[0]
-            if u > umax:
-                if u == math.inf:
-                    raise InvalidInputError("torque filter: filter_tick returned inf; expected a finite torque.")
-                u = umax
-                sat += 1
-            elif u < -umax:
-                if u == -math.inf:
-                    raise InvalidInputError("torque filter: filter_tick returned -inf; expected a finite torque.")
-                u = -umax
-                sat += 1
-            elif math.isnan(u):
-                raise InvalidInputError("torque filter: filter_tick returned NaN; expected a finite torque.")
-            c = u / m
-            try:
-                for _ in range(ns):
-                    # RK4 on (theta, theta_dot) with theta_ddot = T/m + (g/L) sin(theta)   (59)
-                    a1 = c + k * sin(th)
-                    w2 = w + half * a1
-                    a2 = c + k * sin(th + half * w)
-                    w3 = w + half * a2
-                    a3 = c + k * sin(th + half * w2)
-                    w4 = w + dt * a3
-                    a4 = c + k * sin(th + dt * w3)
-                    th = th + sixth * (w + 2.0 * (w2 + w3) + w4)
-                    w = w + sixth * (a1 + 2.0 * (a2 + a3) + a4)
-            except (ValueError, OverflowError):  # math.sin(inf): the state blew up within the tick
-                self._qs, self._dqs = [th], [w]
-                self._raise_non_finite((u,))
-            h = (hi - th) * (th - lo) if pos else vmax - w
-            if h < h_min:  # noqa: PLR1730 (hot loop: a compare is cheaper than min())
-                h_min = h
-            if h <= 0.0:
-                viol += 1
+            free = self._filter_free([th], [w], u_ref, n_ticks)
+        sat = viol = 0
+        u = u_ref[0]
+        h = h_min
+        if free:
+            th, w, u, sat, viol, hm, h = pendulum_run(th, w, u_ref[0], m, p, free)
+            h_min = min(h_min, hm)
+        for _ in range(n_ticks - free):
+            (u,) = self._filter_torque(filt([th], [w], u_ref))
+            th, w, u, s, v, hm, h = pendulum_run(th, w, u, m, p, 1)
+            sat += s
+            viol += v
+            if hm < h_min:  # noqa: PLR1730 (hot loop: a compare is cheaper than min())
+                h_min = hm
+            if not (math.isfinite(th) and math.isfinite(w)):
+                break
         self._qs = [th]
         self._dqs = [w]
         self._h_last = h

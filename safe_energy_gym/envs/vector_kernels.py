@@ -1,0 +1,410 @@
+"""The simulator's physics, compiled: one implementation for the scalar envs and the native vector envs.
+
+Each robot has one per-env function ``<robot>_run`` that holds a torque for ``n_ticks`` actuator ticks
+(zero-order hold), clips it to the actuator box, integrates the true dynamics with ``ns`` RK4 substeps per
+tick and evaluates the declared constraints at each tick end (the time model of :mod:`.base`). The scalar
+env calls it for its one env; the vector env's ``<robot>_run_batch`` is a compiled loop of the same
+function over N envs. Both are njit-compiled (:mod:`safe_energy_gym.cbf._jit`; plain Python when
+``SAFE_ENERGY_GYM_JIT=0``), so scalar and vector trajectories are equal to rounding (bit for bit, since
+both run the same compiled code).
+
+Parameters travel as one float64 array ``p`` per robot (layouts below, built by each env's
+``_physics_params``). Units: rad, rad/s, N m, kg, s, m.
+
+Dynamics: the pendulum's (59) (:class:`~safe_energy_gym.models.pendulum.Pendulum`), the paper arm's point
+masses (:class:`~safe_energy_gym.models.arm.TwoLinkArm`, Section VI-B) and the planar chain
+(:class:`~safe_energy_gym.models.chain.PlanarChain`, D(q, m) = A + sum_k m_k D_k, b = beta qd + sum_k m_k b_k).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..cbf._jit import njit
+
+# ---------------------------------------------------------------------------------------------------- common
+
+
+@njit
+def clip_torque(u: float, umax: float) -> tuple[float, bool]:
+    """u (N m) clipped to [-umax, umax]; returns (clipped value, whether it was clipped)."""
+    if u > umax:
+        return umax, True
+    if u < -umax:
+        return -umax, True
+    return u, False
+
+
+# ---------------------------------------------------------------------------------------------------- pendulum
+#: p = [g / L, tick_dt, substeps, position (1.0) or velocity (0.0), theta_lo, theta_hi, v_max, u_max]
+PEND_NP = 8
+
+
+@njit
+def pendulum_acc(th: float, c: float, k: float) -> float:
+    """theta_ddot of (59) with c = T / m and k = g / L (rad/s^2)."""
+    return c + k * math.sin(th)
+
+
+@njit
+def pendulum_h(th: float, w: float, p) -> float:
+    """h of the declared constraint: (hi - theta)(theta - lo) (position) or v_max - theta_dot (velocity)."""
+    if p[3] != 0.0:
+        return (p[5] - th) * (th - p[4])
+    return p[6] - w
+
+
+@njit
+def pendulum_run(th: float, w: float, u: float, m: float, p, n_ticks: int):
+    """Hold torque ``u`` for ``n_ticks`` ticks on the pendulum of mass ``m``.
+
+    Returns (theta, theta_dot, applied torque, saturated ticks, violation ticks, min h over tick ends,
+    h at the last tick end).
+    """
+    k = p[0]
+    ns = int(p[2])
+    dt = p[1] / ns
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    u, clipped = clip_torque(u, p[7])
+    c = u / m
+    sat = 0
+    viol = 0
+    h_min = math.inf
+    h = math.inf
+    for _ in range(n_ticks):
+        if clipped:
+            sat += 1
+        for _ in range(ns):
+            a1 = pendulum_acc(th, c, k)
+            w2 = w + half * a1
+            a2 = pendulum_acc(th + half * w, c, k)
+            w3 = w + half * a2
+            a3 = pendulum_acc(th + half * w2, c, k)
+            w4 = w + dt * a3
+            a4 = pendulum_acc(th + dt * w3, c, k)
+            th = th + sixth * (w + 2.0 * (w2 + w3) + w4)
+            w = w + sixth * (a1 + 2.0 * (a2 + a3) + a4)
+        h = pendulum_h(th, w, p)
+        if h < h_min:
+            h_min = h
+        if h <= 0.0:
+            viol += 1
+    return th, w, u, sat, viol, h_min, h
+
+
+@njit
+def pendulum_run_batch(q, dq, m, u, p, n_ticks, active, u_out, sat, viol, h_min, h_last):
+    """:func:`pendulum_run` for every env i with ``active[i]``; q, dq, u, u_out (N, 1), m (N, 1); the
+    counters sat, viol (N,) int64 are incremented, h_min (N,) lowered, h_last (N,) set. In place."""
+    for i in range(q.shape[0]):
+        if not active[i]:
+            continue
+        th, w, ua, s, v, hm, h = pendulum_run(q[i, 0], dq[i, 0], u[i, 0], m[i, 0], p, n_ticks)
+        q[i, 0] = th
+        dq[i, 0] = w
+        u_out[i, 0] = ua
+        sat[i] += s
+        viol[i] += v
+        if hm < h_min[i]:
+            h_min[i] = hm
+        h_last[i] = h
+
+
+# ---------------------------------------------------------------------------------------------------- arm
+#: p = [l, g, tick_dt, substeps, position (1.0) / velocity (0.0), x_lo, y_lo, x_hi, y_hi, v_max,
+#:      velocity axis (0 = x, 1 = y), u_max1, u_max2]
+ARM_NP = 13
+
+
+@njit
+def arm_acc(q1, q2, w1, w2, u1, u2, k, ml2, glm2, glm12):
+    """qddot (rad/s^2) of the paper arm (point masses, models/arm.py), k = m1/m2, ml2 = m2 l^2,
+    glm2 = g l m2, glm12 = g l (m1 + m2). With D = m2 l^2 [[1, c - 1], [c - 1, k + 2 - 2c]],
+    det D = m2^2 l^4 (k + s^2)."""
+    c = math.cos(q1)
+    s = math.sin(q1)
+    sa = math.sin(q1 - q2)
+    r1 = u1 + ml2 * s * w2 * w2 - glm2 * sa
+    r2 = u2 - ml2 * s * (2.0 * w1 * w2 - w1 * w1) + glm12 * math.sin(q2) + glm2 * sa
+    inv = 1.0 / (ml2 * (k + s * s))
+    cm1 = c - 1.0
+    return ((k + 2.0 - 2.0 * c) * r1 - cm1 * r2) * inv, (r2 - cm1 * r1) * inv
+
+
+@njit
+def arm_h(q1, q2, w1, w2, p) -> float:
+    """h of the declared constraint: min over the box faces of (hi - x)(x - lo) on the end effector (66)
+    (position), or v_max - (J qdot)[axis] (velocity, (72))."""
+    lv = p[0]
+    a = q1 - q2
+    if p[4] != 0.0:
+        x = lv * (math.sin(q2) + math.sin(a))
+        y = lv * (math.cos(q2) - math.cos(a))
+        h = (p[7] - x) * (x - p[5])
+        hy = (p[8] - y) * (y - p[6])
+        return hy if hy < h else h
+    if p[10] == 0.0:
+        ca = math.cos(a)
+        return p[9] - (lv * ca * w1 + lv * (math.cos(q2) - ca) * w2)
+    sa = math.sin(a)
+    return p[9] - (lv * sa * w1 - lv * (math.sin(q2) + sa) * w2)
+
+
+@njit
+def arm_run(q1, q2, w1, w2, u1, u2, m1, m2, p, n_ticks):
+    """Hold (u1, u2) for ``n_ticks`` ticks on the arm with masses (m1, m2). Returns (q1, q2, w1, w2,
+    applied u1, u2, saturated ticks, violation ticks, min h over tick ends, h at the last tick end)."""
+    lv = p[0]
+    g = p[1]
+    ns = int(p[3])
+    dt = p[2] / ns
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    k = m1 / m2
+    ml2 = m2 * lv * lv
+    glm2 = g * lv * m2
+    glm12 = g * lv * (m1 + m2)
+    u1, c1 = clip_torque(u1, p[11])
+    u2, c2 = clip_torque(u2, p[12])
+    sat = 0
+    viol = 0
+    h_min = math.inf
+    h = math.inf
+    for _ in range(n_ticks):
+        if c1 or c2:
+            sat += 1
+        for _ in range(ns):
+            a11, a12 = arm_acc(q1, q2, w1, w2, u1, u2, k, ml2, glm2, glm12)
+            v21, v22 = w1 + half * a11, w2 + half * a12
+            a21, a22 = arm_acc(q1 + half * w1, q2 + half * w2, v21, v22, u1, u2, k, ml2, glm2, glm12)
+            v31, v32 = w1 + half * a21, w2 + half * a22
+            a31, a32 = arm_acc(q1 + half * v21, q2 + half * v22, v31, v32, u1, u2, k, ml2, glm2, glm12)
+            v41, v42 = w1 + dt * a31, w2 + dt * a32
+            a41, a42 = arm_acc(q1 + dt * v31, q2 + dt * v32, v41, v42, u1, u2, k, ml2, glm2, glm12)
+            q1 = q1 + sixth * (w1 + 2.0 * (v21 + v31) + v41)
+            q2 = q2 + sixth * (w2 + 2.0 * (v22 + v32) + v42)
+            w1 = w1 + sixth * (a11 + 2.0 * (a21 + a31) + a41)
+            w2 = w2 + sixth * (a12 + 2.0 * (a22 + a32) + a42)
+        h = arm_h(q1, q2, w1, w2, p)
+        if h < h_min:
+            h_min = h
+        if h <= 0.0:
+            viol += 1
+    return q1, q2, w1, w2, u1, u2, sat, viol, h_min, h
+
+
+@njit
+def arm_run_batch(q, dq, m, u, p, n_ticks, active, u_out, sat, viol, h_min, h_last):
+    """:func:`arm_run` for every env i with ``active[i]`` (shapes as :func:`pendulum_run_batch`, n = 2)."""
+    for i in range(q.shape[0]):
+        if not active[i]:
+            continue
+        r = arm_run(q[i, 0], q[i, 1], dq[i, 0], dq[i, 1], u[i, 0], u[i, 1], m[i, 0], m[i, 1], p, n_ticks)
+        q[i, 0], q[i, 1], dq[i, 0], dq[i, 1] = r[0], r[1], r[2], r[3]
+        u_out[i, 0], u_out[i, 1] = r[4], r[5]
+        sat[i] += r[6]
+        viol[i] += r[7]
+        if r[8] < h_min[i]:
+            h_min[i] = r[8]
+        h_last[i] = r[9]
+
+
+# ---------------------------------------------------------------------------------------------------- chain
+# p = [n, g, tick_dt, substeps, position (1.0) / velocity (0.0), v_max, box x_lo, y_lo, x_hi, y_hi,
+#      then blocks of n: lengths, a (mass point distance), I (rod inertia per kg), armature, damping,
+#      u_max, joint lo, joint hi]
+CHAIN_HEAD = 10
+
+
+def chain_params(model, tick_dt, substeps, position, v_max, box_lo, box_hi, u_max, joint_lo, joint_hi) -> np.ndarray:
+    """The float64 parameter array ``p`` of the chain kernels (layout above) from a PlanarChain."""
+    head = [float(model.n), model.g, tick_dt, float(substeps), 1.0 if position else 0.0, v_max,
+            box_lo[0], box_lo[1], box_hi[0], box_hi[1]]
+    blocks = [model.lengths, model._a, model._I, model.armature, model.damping, u_max, joint_lo, joint_hi]
+    return np.array(head + [float(v) for b in blocks for v in b], dtype=np.float64)
+
+
+@njit
+def chain_acc(q, dq, u, m, p, out, D, b, tmp):
+    """qdd = D(q, m)^-1 (u - b(q, qd, m)) of the planar chain (models/chain.py), by Cholesky; writes
+    ``out`` (n,). D (n, n), b, tmp (n,) are work arrays."""
+    n = q.shape[0]
+    H = CHAIN_HEAD
+    g = p[1]
+    for j in range(n):
+        b[j] = p[H + 4 * n + j] * dq[j]  # damping
+        for i in range(n):
+            D[j, i] = 0.0
+        D[j, j] = p[H + 3 * n + j]  # armature
+    phi = 0.0
+    om = 0.0
+    # cumulative angles, their cos/sin and the squared rates, in tmp-free scalars per link
+    c = np.empty(n)
+    s = np.empty(n)
+    om2 = np.empty(n)
+    for k in range(n):
+        phi = phi + q[k] if k else q[0]
+        om = om + dq[k] if k else dq[0]
+        c[k] = math.cos(phi)
+        s[k] = math.sin(phi)
+        om2[k] = om * om
+    colx = np.empty(n)
+    coly = np.empty(n)
+    for k in range(n):
+        ak = p[H + n + k]
+        Ik = p[H + 2 * n + k]
+        mk = m[k]
+        tx, ty = -ak * s[k], ak * c[k]
+        for j in range(k, -1, -1):
+            colx[j] = tx
+            coly[j] = ty
+            if j:
+                tx = tx - p[H + j - 1] * s[j - 1]
+                ty = ty + p[H + j - 1] * c[j - 1]
+        ax = -ak * c[k] * om2[k]
+        ay = -ak * s[k] * om2[k] + g
+        for i in range(k):
+            ax = ax - p[H + i] * c[i] * om2[i]
+            ay = ay - p[H + i] * s[i] * om2[i]
+        for j in range(k + 1):
+            for i in range(j, k + 1):
+                v = mk * (colx[j] * colx[i] + coly[j] * coly[i] + Ik)
+                D[j, i] += v
+                if i != j:
+                    D[i, j] += v
+            b[j] += mk * (colx[j] * ax + coly[j] * ay)
+    # Cholesky D = L L^T in place (lower triangle), then two triangular solves
+    for j in range(n):
+        d = D[j, j]
+        for k in range(j):
+            d -= D[j, k] * D[j, k]
+        d = math.sqrt(d)
+        D[j, j] = d
+        for i in range(j + 1, n):
+            v = D[i, j]
+            for k in range(j):
+                v -= D[i, k] * D[j, k]
+            D[i, j] = v / d
+    for i in range(n):
+        v = u[i] - b[i]
+        for k in range(i):
+            v -= D[i, k] * tmp[k]
+        tmp[i] = v / D[i, i]
+    for i in range(n - 1, -1, -1):
+        v = tmp[i]
+        for k in range(i + 1, n):
+            v -= D[k, i] * out[k]
+        out[i] = v / D[i, i]
+
+
+@njit
+def chain_h(q, dq, p) -> float:
+    """min over the declared constraints of h: joint limits (hi - q)(q - lo), and the tip box faces
+    (position) or v_max - |qdot_k| (velocity)."""
+    n = q.shape[0]
+    H = CHAIN_HEAD
+    h = math.inf
+    for k in range(n):
+        v = (p[H + 7 * n + k] - q[k]) * (q[k] - p[H + 6 * n + k])
+        if v < h:
+            h = v
+    if p[4] != 0.0:
+        phi = 0.0
+        x = 0.0
+        y = 0.0
+        for k in range(n):
+            phi = phi + q[k] if k else q[0]
+            x += p[H + k] * math.cos(phi)
+            y += p[H + k] * math.sin(phi)
+        v = (p[8] - x) * (x - p[6])
+        if v < h:
+            h = v
+        v = (p[9] - y) * (y - p[7])
+        if v < h:
+            h = v
+    else:
+        for k in range(n):
+            v = p[5] - abs(dq[k])
+            if v < h:
+                h = v
+    return h
+
+
+@njit
+def chain_run(q, dq, m, u, p, n_ticks, u_out):
+    """Hold ``u`` (n,) for ``n_ticks`` ticks on the chain with masses ``m`` (n,); q, dq (n,) are updated
+    in place and the applied torque written to ``u_out``. Returns (saturated ticks, violation ticks,
+    min h over tick ends, h at the last tick end)."""
+    n = q.shape[0]
+    H = CHAIN_HEAD
+    ns = int(p[3])
+    dt = p[2] / ns
+    clipped = False
+    for j in range(n):
+        v, cj = clip_torque(u[j], p[H + 5 * n + j])
+        u_out[j] = v
+        clipped = clipped or cj
+    D = np.empty((n, n))
+    b = np.empty(n)
+    tmp = np.empty(n)
+    a1 = np.empty(n)
+    a2 = np.empty(n)
+    a3 = np.empty(n)
+    a4 = np.empty(n)
+    v2 = np.empty(n)
+    v3 = np.empty(n)
+    v4 = np.empty(n)
+    qs = np.empty(n)
+    sat = 0
+    viol = 0
+    h_min = math.inf
+    h = math.inf
+    for _ in range(n_ticks):
+        if clipped:
+            sat += 1
+        for _ in range(ns):
+            chain_acc(q, dq, u_out, m, p, a1, D, b, tmp)
+            for j in range(n):
+                v2[j] = dq[j] + 0.5 * dt * a1[j]
+                qs[j] = q[j] + 0.5 * dt * dq[j]
+            chain_acc(qs, v2, u_out, m, p, a2, D, b, tmp)
+            for j in range(n):
+                v3[j] = dq[j] + 0.5 * dt * a2[j]
+                qs[j] = q[j] + 0.5 * dt * v2[j]
+            chain_acc(qs, v3, u_out, m, p, a3, D, b, tmp)
+            for j in range(n):
+                v4[j] = dq[j] + dt * a3[j]
+                qs[j] = q[j] + dt * v3[j]
+            chain_acc(qs, v4, u_out, m, p, a4, D, b, tmp)
+            for j in range(n):
+                q[j] = q[j] + dt / 6.0 * (dq[j] + 2.0 * (v2[j] + v3[j]) + v4[j])
+                dq[j] = dq[j] + dt / 6.0 * (a1[j] + 2.0 * (a2[j] + a3[j]) + a4[j])
+        h = chain_h(q, dq, p)
+        if h < h_min:
+            h_min = h
+        if h <= 0.0:
+            viol += 1
+    return sat, viol, h_min, h
+
+
+@njit
+def chain_run_batch(q, dq, m, u, p, n_ticks, active, u_out, sat, viol, h_min, h_last):
+    """:func:`chain_run` for every env i with ``active[i]`` (shapes as :func:`pendulum_run_batch`)."""
+    for i in range(q.shape[0]):
+        if not active[i]:
+            continue
+        s, v, hm, h = chain_run(q[i], dq[i], m[i], u[i], p, n_ticks, u_out[i])
+        sat[i] += s
+        viol[i] += v
+        if hm < h_min[i]:
+            h_min[i] = hm
+        h_last[i] = h
+
+
+__all__ = [
+    "arm_acc", "arm_h", "arm_run", "arm_run_batch", "chain_acc", "chain_h", "chain_params", "chain_run",
+    "chain_run_batch", "clip_torque", "pendulum_h", "pendulum_run", "pendulum_run_batch",
+]
