@@ -1,0 +1,501 @@
+"""Native vector envs (``gymnasium.vector.VectorEnv``) of the bundled robots: N envs, one compiled call per tick.
+
+``gym.make_vec("safe_energy_gym/Pendulum-v0", num_envs=N, vectorization_mode="vector_entry_point", ...)``
+builds :class:`PendulumVectorEnv` (likewise :class:`ArmReachVectorEnv`, :class:`ChainReachVectorEnv`);
+every keyword the scalar env takes (``constraint``, ``mass_range``, ``tick_hz``, ...) works the same.
+
+Same env as the scalar one, env by env. The physics is the scalar env's own compiled function
+(:mod:`.vector_kernels`), looped over the N envs in one compiled call per step (unfiltered) or per tick
+(with a batched torque filter); masses, targets and initial states are drawn by N scalar envs of the
+same kwargs, used only to reset (so env i seeded with ``seed + i`` draws exactly what the scalar env
+reset with ``seed + i`` draws, as in ``SyncVectorEnv``). Observation, reward, ``max_episode_steps``
+truncation (the scalar envs never terminate) and the info keys are the scalar env's: ``info["cost"]``,
+``"h_min"``, ``"mass"``, ``"saturated"``, ``"u_applied"``, ``"violation_ticks"``, ``"is_success"``, each an
+array over the envs with its ``"_key"`` mask, laid out exactly as ``SyncVectorEnv`` lays out the scalar
+envs' infos (on an autoreset step the reset env reports its reset info: ``mass`` and ``h_min``).
+
+Autoreset (``autoreset_mode``, Gymnasium 1.x, in ``metadata["autoreset_mode"]``): ``NEXT_STEP`` (default:
+the step after an episode ends resets that env, reward 0, its action ignored), ``SAME_STEP`` (the env
+resets within the step that ends it; ``info["final_obs"]`` and ``info["final_info"]`` hold the end) and
+``DISABLED`` (reset envs yourself with ``reset(options={"reset_mask": mask})``).
+
+Reset options: ``seed`` (int: env i gets seed + i; or a list of N), ``options`` as the scalar env's
+(``"mass"``, ``"state"``, ``"target"``; the same for every env) plus ``"reset_mask"`` ((N,) bool).
+``options["mass"]`` may also be an (N, n_masses) array: one row per env.
+
+Torque filter hook: :meth:`RobotVectorEnv.set_torque_filter_batch` installs a
+:class:`~safe_energy_gym.cbf.batch.BatchFilter` (``filter_batch(q, dq, u_ref)`` over (N, n) arrays),
+called at every actuator tick for all N envs; the envs that reset get ``filter.reset(mask)``.
+:class:`~safe_energy_gym.wrappers.VectorEnergyCBFSafetyWrapper` installs one.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..errors import InvalidInputError, InvalidParameterError, NonFiniteStateError
+from . import vector_kernels as K
+from .arm_reach import ArmReachEnv
+from .base import RobotEnv, _check_int
+from .chain_reach import ChainReachEnv
+from .pendulum import PendulumEnv
+
+#: info keys a reset reports (the rest are step keys), in the scalar env's order
+_RESET_KEYS = ("mass", "h_min")
+
+
+def _as_autoreset_mode(value) -> AutoresetMode:
+    try:
+        return value if isinstance(value, AutoresetMode) else AutoresetMode(value)
+    except ValueError:
+        raise InvalidParameterError(
+            f"autoreset_mode: got {value!r}; expected one of {[m.value for m in AutoresetMode]} "
+            "(gymnasium.vector.AutoresetMode)."
+        ) from None
+
+
+class RobotVectorEnv(VectorEnv):
+    """N envs of one bundled robot, batched (see the module docstring). Subclasses set ``SCALAR_CLS``,
+    ``RUN_BATCH`` (the compiled batch loop of :mod:`.vector_kernels`) and the batched observation,
+    reward and success functions.
+
+    Args:
+        num_envs: N >= 1.
+        max_episode_steps: truncation after this many steps (``gym.make_vec`` passes the registered 200);
+            None: never.
+        autoreset_mode: ``"NextStep"`` (default), ``"SameStep"`` or ``"Disabled"`` (or the enum).
+        **env_kwargs: the scalar env's keywords (``constraint``, ``mass_range``, ``render_mode``, ...).
+
+    Attributes: ``q``, ``dq`` (N, n) joint state (rad, rad/s; copies), ``masses`` (N, n_masses) kg
+    (the truth: the simulator's, never the filter's), ``safety_spec`` (shared by every env),
+    ``ticks_per_step``, ``tick_dt``, ``agent_dt``, ``envs`` (the N scalar envs used for resets).
+    """
+
+    SCALAR_CLS: type[RobotEnv] = RobotEnv
+    RUN_BATCH = None
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **env_kwargs: Any) -> None:
+        N = self.num_envs = _check_int(num_envs, "num_envs")
+        self.max_episode_steps = None if max_episode_steps is None else _check_int(max_episode_steps, "max_episode_steps")
+        self.autoreset_mode = _as_autoreset_mode(autoreset_mode)
+        if env_kwargs.get("render_mode") == "human":
+            raise InvalidParameterError(
+                "render_mode: got 'human' for a vector env; expected None or 'rgb_array' (render() returns one "
+                "frame per env)."
+            )
+        self.envs = [self.SCALAR_CLS(**env_kwargs) for _ in range(N)]
+        env0 = self.envs[0]
+        self.render_mode = env0.render_mode
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode,
+                         "render_fps": env0.metadata["render_fps"]}
+        self.single_observation_space = env0.observation_space
+        self.single_action_space = env0.action_space
+        self.observation_space = batch_space(self.single_observation_space, N)
+        self.action_space = batch_space(self.single_action_space, N)
+        self.model = env0.model
+        self.safety_spec = env0.safety_spec
+        self.constraint = env0.constraint
+        self.ticks_per_step = env0.ticks_per_step
+        self.tick_dt = env0.tick_dt
+        self.agent_dt = env0.agent_dt
+        self.u_agent = np.array(env0.u_agent, dtype=np.float64)
+        self.u_max = env0.u_max
+        n = self._n = int(self.model.n)
+        k = int(self.model.n_masses)
+        self._p = env0._p
+        self._q = np.zeros((N, n))
+        self._dq = np.zeros((N, n))
+        self._masses = np.ones((N, k))
+        self._targets = np.zeros((N, self._target_dim()))
+        self._h_last = np.zeros(N)
+        self._u_last = np.zeros((N, n))
+        self._steps = np.zeros(N, dtype=np.int64)
+        self._obs = np.zeros((N, *self.single_observation_space.shape), dtype=np.float32)
+        self._autoreset = np.zeros(N, dtype=bool)
+        self._needs_reset = True
+        self._filter = None
+        self._closed = False
+
+    # ------------------------------------------------------------------ subclass interface
+    def _target_dim(self) -> int:
+        return 2
+
+    def _observations(self, idx: np.ndarray) -> np.ndarray:
+        """Observations of the envs ``idx`` (float32, (len(idx), obs_dim)), as the scalar env's."""
+        raise NotImplementedError
+
+    def _rewards(self, idx: np.ndarray, a: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _successes(self, idx: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def q(self) -> np.ndarray:
+        """Joint angles, rad, shape (N, n) (a copy)."""
+        return self._q.copy()
+
+    @property
+    def dq(self) -> np.ndarray:
+        """Joint velocities, rad/s, shape (N, n) (a copy)."""
+        return self._dq.copy()
+
+    @property
+    def masses(self) -> np.ndarray:
+        """The true masses, kg, shape (N, n_masses) (a copy; the simulator's truth)."""
+        return self._masses.copy()
+
+    @property
+    def torque_filter_batch(self):
+        """The installed batched torque filter, or None."""
+        return self._filter
+
+    def set_torque_filter_batch(self, batch_filter) -> None:
+        """Install ``batch_filter`` (a :class:`~safe_energy_gym.cbf.batch.BatchFilter` of ``num_envs``
+        envs: ``filter_batch(q, dq, u_ref) -> (N, n)`` and ``reset(mask)``), called at every actuator
+        tick for all envs; ``None`` removes it."""
+        if batch_filter is None:
+            self._filter = None
+            return
+        if not callable(getattr(batch_filter, "filter_batch", None)) or not callable(getattr(batch_filter, "reset", None)):
+            raise InvalidParameterError(
+                f"set_torque_filter_batch: got {type(batch_filter).__name__} without callable filter_batch and reset; "
+                "expected a BatchFilter (safe_energy_gym.cbf.batch.make_batch_filter), or None."
+            )
+        n_envs = getattr(batch_filter, "n_envs", self.num_envs)
+        if n_envs != self.num_envs:
+            raise InvalidParameterError(
+                f"set_torque_filter_batch: got a batch filter for {n_envs} envs; expected {self.num_envs} "
+                f"(make_batch_filter(formulation, spec, n_envs={self.num_envs}))."
+            )
+        self._filter = batch_filter
+
+    def reset(self, *, seed: int | list | None = None, options: dict[str, Any] | None = None):
+        """Reset every env (or those of ``options["reset_mask"]``); env i gets ``seed + i``. Returns (obs, info)."""
+        self._check_open()
+        N = self.num_envs
+        options = {} if options is None else dict(options)
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(N, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (N,) or mask.dtype != np.bool_ or not mask.any():
+                raise InvalidParameterError(
+                    f"options['reset_mask']: got {mask!r}; expected a bool array of shape ({N},) with at least one True."
+                )
+        if seed is None:
+            seeds = [None] * N
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(N)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise InvalidParameterError(f"seed: got {len(seeds)} seeds; expected one per env ({N}) or an int.")
+        per_env_mass = None
+        if options.get("mass") is not None and np.ndim(options["mass"]) == 2:
+            per_env_mass = np.asarray(options.pop("mass"), dtype=np.float64)
+            if per_env_mass.shape[0] != N:
+                raise InvalidParameterError(
+                    f"options['mass']: got shape {per_env_mass.shape}; expected (N, n_masses) = ({N}, {self._masses.shape[1]}) "
+                    "for one row per env, or a scalar / (n_masses,) for every env."
+                )
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            opts = options if per_env_mass is None else {**options, "mass": per_env_mass[i]}
+            info = self._reset_one(i, seed=seeds[i], options=opts or None)
+            self._add_info(infos, info, i)
+        self._autoreset[mask] = False
+        if self._filter is not None:
+            self._filter.reset(mask)
+        self._needs_reset = False
+        return self._obs.copy(), infos
+
+    def step(self, actions):
+        """Advance every env one agent step (``ticks_per_step`` ticks). Returns batched
+        (obs, rewards, terminations, truncations, info)."""
+        self._check_open()
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("Call reset() before step().")
+        N = self.num_envs
+        a = self._check_actions(actions)
+        mode = self.autoreset_mode
+        resetting = self._autoreset.copy() if mode == AutoresetMode.NEXT_STEP else np.zeros(N, dtype=bool)
+        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+            i = int(np.flatnonzero(self._autoreset)[0])
+            raise gym.error.ResetNeeded(
+                f"env {i} ended its episode (autoreset_mode=Disabled): reset it with "
+                "reset(options={'reset_mask': mask}) before stepping it again."
+            )
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(resetting):
+            self._add_info(infos, self._reset_one(i, seed=None, options=None), i)
+        active = ~resetting
+        h_min, viol, sat = self._advance(a, active)
+        if self._filter is not None and resetting.any():
+            self._filter.reset(resetting)  # the reset envs' ticks of this step are discarded
+        self._check_finite(active)
+        idx = np.flatnonzero(active)
+        rewards = np.zeros(N)
+        terminated = np.zeros(N, dtype=bool)
+        truncated = np.zeros(N, dtype=bool)
+        if idx.size:
+            self._steps[idx] += 1
+            self._obs[idx] = self._observations(idx)
+            rewards[idx] = self._rewards(idx, a[idx])
+            if self.max_episode_steps is not None:
+                truncated[idx] = self._steps[idx] >= self.max_episode_steps
+            step_info = self._step_info(idx, h_min, viol, sat)
+        done = terminated | truncated
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            final_obs = np.full(N, None, dtype=object)
+            final_info: dict[str, Any] = {}
+            ended = np.flatnonzero(done)
+            for i in ended:
+                final_obs[i] = self._obs[i].copy()
+            self._put_infos(final_info, step_info, idx, ended)
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = done.copy()
+            infos["final_info"] = final_info
+            infos["_final_info"] = done.copy()
+            kept = np.setdiff1d(idx, ended)
+            self._put_infos(infos, step_info, idx, kept)
+            for i in ended:
+                self._add_info(infos, self._reset_one(i, seed=None, options=None), i)
+            if self._filter is not None:
+                self._filter.reset(done)
+        elif idx.size:
+            self._put_infos(infos, step_info, idx, idx)
+        self._autoreset = done if mode != AutoresetMode.SAME_STEP else np.zeros(N, dtype=bool)
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def render(self) -> tuple | None:
+        """``rgb_array``: a tuple of N frames (H, W, 3) uint8; None when render_mode is None."""
+        if self.render_mode is None:
+            return None
+        frames = []
+        for i, env in enumerate(self.envs):
+            env._qs, env._dqs = self._q[i].tolist(), self._dq[i].tolist()
+            env._h_last = float(self._h_last[i])
+            frames.append(env.render())
+        return tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
+        self._closed = True
+
+    # ------------------------------------------------------------------ internals
+    def _check_open(self) -> None:
+        if self._closed:
+            raise gym.error.ClosedEnvironmentError(f"{type(self).__name__}: reset()/step() after close().")
+
+    def _reset_one(self, i: int, seed, options) -> dict[str, Any]:
+        env = self.envs[i]
+        obs, info = env.reset(seed=seed, options=options)
+        self._q[i] = env._qs
+        self._dq[i] = env._dqs
+        self._masses[i] = env._masses
+        self._targets[i] = env._target
+        self._h_last[i] = env._h_last
+        self._u_last[i] = 0.0
+        self._steps[i] = 0
+        self._obs[i] = obs
+        return info
+
+    def _check_actions(self, actions) -> np.ndarray:
+        N, n = self.num_envs, self._n
+        try:
+            a = np.asarray(actions)
+        except Exception as exc:  # ragged lists
+            raise InvalidInputError(f"actions: got {type(actions).__name__}; expected a float array of shape ({N}, {n}).") from exc
+        if a.dtype.kind not in "fiu":
+            raise InvalidInputError(f"actions: got dtype {a.dtype}; expected a real (float) array of shape ({N}, {n}).")
+        if a.shape != (N, n):
+            raise InvalidInputError(
+                f"actions: got shape {a.shape}; expected ({N}, {n}) (one row per env). Reshape it, e.g. "
+                f"np.reshape(a, ({N}, {n}))."
+            )
+        a = a.astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            bad = np.argwhere(~np.isfinite(a))[0]
+            raise InvalidInputError(
+                f"actions: got NaN or inf at env {bad[0]}, joint {bad[1]}; expected finite values in [-1, 1]. "
+                "Check the policy output."
+            )
+        return np.clip(a, -1.0, 1.0)
+
+    def _advance(self, a: np.ndarray, active: np.ndarray):
+        """Run one agent step of ticks on the ``active`` envs; returns (h_min, violation ticks, saturated
+        ticks), each (N,)."""
+        N = self.num_envs
+        u_ref = a * self.u_agent
+        h_min = self._h_last.copy()
+        viol = np.zeros(N, dtype=np.int64)
+        sat = np.zeros(N, dtype=np.int64)
+        run = type(self).RUN_BATCH
+        bf = self._filter
+        if bf is None:
+            run(self._q, self._dq, self._masses, u_ref, self._p, self.ticks_per_step, active, self._u_last,
+                sat, viol, h_min, self._h_last)
+            return h_min, viol, sat
+        for _ in range(self.ticks_per_step):
+            u = np.asarray(bf.filter_batch(self._q, self._dq, u_ref), dtype=np.float64)
+            if u.shape != (N, self._n) or not np.all(np.isfinite(u)):
+                raise InvalidInputError(
+                    f"torque filter: filter_batch returned {'shape ' + str(u.shape) if u.shape != (N, self._n) else 'non-finite torques'}; "
+                    f"expected finite torques of shape ({N}, {self._n}) (N m)."
+                )
+            run(self._q, self._dq, self._masses, u, self._p, 1, active, self._u_last, sat, viol, h_min, self._h_last)
+        return h_min, viol, sat
+
+    def _check_finite(self, active: np.ndarray) -> None:
+        ok = np.isfinite(self._q).all(axis=1) & np.isfinite(self._dq).all(axis=1)
+        bad = np.flatnonzero(active & ~ok)
+        if bad.size:
+            i = int(bad[0])
+            self._autoreset[bad] = True
+            self._needs_reset = True
+            raise NonFiniteStateError(
+                f"{type(self).__name__}: the state of env {i} became non-finite (q={self._q[i].tolist()}, "
+                f"dq={self._dq[i].tolist()}, masses={self._masses[i].tolist()}, last torque={self._u_last[i].tolist()}); "
+                "expected a finite state. Lower u_max, raise physics_substeps or tick_hz, or check the torque filter."
+            )
+
+    def _step_info(self, idx, h_min, viol, sat) -> dict[str, np.ndarray]:
+        """The scalar env's step info keys for the envs ``idx``, as arrays over idx."""
+        hm = h_min[idx]
+        return {
+            "cost": np.where(hm <= 0.0, 1.0, 0.0),
+            "h_min": hm.astype(np.float64),
+            "mass": self._masses[idx, 0].copy() if isinstance(self.envs[0], PendulumEnv) else self._masses[idx].copy(),
+            "saturated": sat[idx] / self.ticks_per_step,
+            "u_applied": self._u_last[idx].copy(),
+            "violation_ticks": viol[idx].astype(np.int64),
+            "is_success": self._successes(idx),
+        }
+
+    def _put_infos(self, infos: dict, step_info: dict, idx: np.ndarray, which: np.ndarray) -> None:
+        """Write the rows of ``step_info`` (over ``idx``) for the envs ``which`` into ``infos`` with masks."""
+        if which.size == 0:
+            return
+        N = self.num_envs
+        rows = np.searchsorted(idx, which)
+        for key, vals in step_info.items():
+            if key not in infos:
+                dtype = vals.dtype if key != "violation_ticks" else np.int_
+                infos[key] = np.zeros((N, *vals.shape[1:]), dtype=dtype)
+                infos["_" + key] = np.zeros(N, dtype=bool)
+            infos[key][which] = vals[rows]
+            infos["_" + key][which] = True
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(num_envs={self.num_envs}, constraint={self.envs[0].constraint_name!r})"
+
+
+# ---------------------------------------------------------------------------------------------------- robots
+
+
+def _wrap(x: np.ndarray) -> np.ndarray:
+    """x wrapped into [-pi, pi) (rad), elementwise (as :func:`.pendulum.wrap_angle`)."""
+    return (x + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class PendulumVectorEnv(RobotVectorEnv):
+    """N :class:`~.pendulum.PendulumEnv` (``safe_energy_gym/Pendulum-v0``), batched."""
+
+    SCALAR_CLS = PendulumEnv
+    RUN_BATCH = staticmethod(K.pendulum_run_batch)
+
+    def _target_dim(self) -> int:
+        return 1
+
+    def _observations(self, idx):
+        th, w, t = self._q[idx, 0], self._dq[idx, 0], self._targets[idx, 0]
+        v = PendulumEnv.VELOCITY_OBS_LIMIT
+        return np.stack([np.cos(th), np.sin(th), np.clip(w, -v, v), np.cos(t), np.sin(t), _wrap(th - t)],
+                        axis=1).astype(np.float32)
+
+    def _rewards(self, idx, a):
+        e = _wrap(self._q[idx, 0] - self._targets[idx, 0])
+        w = self._dq[idx, 0]
+        return -(e * e) - PendulumEnv.VELOCITY_COST * w * w - PendulumEnv.ACTION_COST * a[:, 0] * a[:, 0]
+
+    def _successes(self, idx):
+        return (np.abs(_wrap(self._q[idx, 0] - self._targets[idx, 0])) < 0.1) & (np.abs(self._dq[idx, 0]) < 0.5)
+
+
+class _ReachVectorEnv(RobotVectorEnv):
+    """Shared reward and success of the reaching tasks (arm, chain): the tip ``_tips(idx)`` to the target."""
+
+    SUCCESS_SCALE = 1.0
+
+    def _tips(self, idx) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _distance(self, idx):
+        x, y = self._tips(idx)
+        return np.hypot(x - self._targets[idx, 0], y - self._targets[idx, 1])
+
+    def _rewards(self, idx, a):
+        return -self._distance(idx) - self.SCALAR_CLS.ACTION_COST * np.sum(a * a, axis=1)
+
+    def _successes(self, idx):
+        return self._distance(idx) < self.SCALAR_CLS.SUCCESS_RADIUS * self.SUCCESS_SCALE
+
+
+class ArmReachVectorEnv(_ReachVectorEnv):
+    """N :class:`~.arm_reach.ArmReachEnv` (``safe_energy_gym/ArmReach-v0``), batched."""
+
+    SCALAR_CLS = ArmReachEnv
+    RUN_BATCH = staticmethod(K.arm_run_batch)
+
+    def _tips(self, idx):
+        q1, q2 = self._q[idx, 0], self._q[idx, 1]
+        lv = self.model.length
+        a = q1 - q2
+        return lv * (np.sin(q2) + np.sin(a)), lv * (np.cos(q2) - np.cos(a))
+
+    def _observations(self, idx):
+        q1, q2 = self._q[idx, 0], self._q[idx, 1]
+        v, d = ArmReachEnv.VELOCITY_OBS_LIMIT, ArmReachEnv.OFFSET_OBS_LIMIT
+        x, y = self._tips(idx)
+        w = np.clip(self._dq[idx], -v, v)
+        off = np.clip(self._targets[idx] - np.stack([x, y], axis=1), -d, d)
+        return np.column_stack([np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2), w, x, y, off]).astype(np.float32)
+
+
+class ChainReachVectorEnv(_ReachVectorEnv):
+    """N :class:`~.chain_reach.ChainReachEnv` (``safe_energy_gym/ChainReach-v0``), batched."""
+
+    SCALAR_CLS = ChainReachEnv
+    RUN_BATCH = staticmethod(K.chain_run_batch)
+
+    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+        super().__init__(num_envs, **kwargs)
+        self.SUCCESS_SCALE = self.model.reach
+        self._lengths = np.asarray(self.model.lengths)
+
+    def _tips(self, idx):
+        phi = np.cumsum(self._q[idx], axis=1)
+        return np.cos(phi) @ self._lengths, np.sin(phi) @ self._lengths
+
+    def _observations(self, idx):
+        v, r = RobotEnv.VELOCITY_OBS_LIMIT, 2.0 * self.model.reach
+        q = self._q[idx]
+        x, y = self._tips(idx)
+        off = np.clip(self._targets[idx] - np.stack([x, y], axis=1), -r, r)
+        return np.column_stack([np.cos(q), np.sin(q), np.clip(self._dq[idx], -v, v), x, y, off]).astype(np.float32)
+
+
+__all__ = ["ArmReachVectorEnv", "ChainReachVectorEnv", "PendulumVectorEnv", "RobotVectorEnv"]
