@@ -58,12 +58,19 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._validate import check_flag, check_real
 from ..errors import InvalidParameterError
+from . import kernels_pendulum as K
 from .base import SafetyFilter
-from .braking import decay_target, max_face_acceleration
+from .batch import BATCH_KERNELS, BatchFilter, BatchStats, check_batch
 from .constraints import PositionLimits, VelocityLimit
 from .spec import SafetySpec
+
+_tick = K.tick
+_free_ok = K.free_ok
+_FAST, _CERTIFIED, _OUTSIDE = K.FAST, K.SLOW_CERTIFIED, K.SLOW_OUTSIDE
 
 
 class SampledPendulumFilter(SafetyFilter):
@@ -76,6 +83,9 @@ class SampledPendulumFilter(SafetyFilter):
     """
 
     formulation = "sampled"
+    #: relative slack of the identification for the plant's own integration error (see
+    #: :func:`.kernels_pendulum.identify`)
+    ID_REL = 1e-6
 
     def __init__(
         self,
@@ -113,6 +123,12 @@ class SampledPendulumFilter(SafetyFilter):
         elif isinstance(c, VelocityLimit):
             self.v_max = float(c.v_max)
         self._osqp = None
+        self._P = K.settings_vector(
+            self.dt, self.U, self.gl, self.eps_d, self.eps_v, lam, h_smooth, self.kappa,
+            self.lower if self.position else 0.0, self.upper if self.position else 0.0,
+            math.inf if self.position else self.v_max, self.position, self.identify, self._target_max,
+            self.ID_REL)
+        self._S = np.zeros(K.N_STATE)
         self.reset()
         self.guarantee = self._check_guarantee()
         self._check_guarantee_config()
@@ -120,7 +136,7 @@ class SampledPendulumFilter(SafetyFilter):
     # ---- guarantee bookkeeping ----
     def _braking(self, w_lo: float, w_hi: float) -> float:
         """a_b (rad/s^2): kappa (U w_lo - g/L), or 0 if the actuator cannot out-brake gravity."""
-        return max(0.0, self.kappa * (self.U * w_lo - self.gl))
+        return K.braking(self._P, float(w_lo))
 
     def _check_guarantee(self) -> dict:
         """Check the conditions of the recursive-feasibility argument for the declared interval."""
@@ -177,114 +193,73 @@ class SampledPendulumFilter(SafetyFilter):
 
     def reset(self) -> None:
         self._reset_solvers()
-        self.w_lo, self.w_hi = self.w_range0
-        self._set_interval(self.w_lo, self.w_hi)
-        self._prev = None  # (theta, theta_dot, T) of the last tick
+        K.reset_state(self._P, self._S, *self.w_range0)
+
+    # ---- the per-env state (kept in self._S for the compiled kernel; read here for tests and users)
+    @property
+    def w_lo(self) -> float:
+        """Lower end of the identified interval of w = 1/m (1/kg)."""
+        return float(self._S[K.W_LO])
+
+    @property
+    def w_hi(self) -> float:
+        """Upper end of the identified interval of w = 1/m (1/kg)."""
+        return float(self._S[K.W_HI])
+
+    @property
+    def a_b(self) -> float:
+        """The braking deceleration a_b of (S1) for the current interval (rad/s^2)."""
+        return float(self._S[K.A_B])
+
+    @property
+    def _prev(self):
+        """(theta, theta_dot, T) of the last tick, or None (the identification restarts)."""
+        S = self._S
+        return (float(S[K.PREV_TH]), float(S[K.PREV_OM]), float(S[K.PREV_T])) if S[K.HAS_PREV] else None
 
     def _set_interval(self, w_lo: float, w_hi: float) -> None:
         """Adopt [w_lo, w_hi] (1/kg) and the constants of the fast path that depend on it."""
-        self.w_lo, self.w_hi = w_lo, w_hi
-        self.a_b = self._braking(w_lo, w_hi)
-        self._a_abs_dt = (self.U * w_hi + self.gl) * self.dt  # bound on |delta theta_dot| in a tick
-        self._inv_2ab = 1.0 / (2.0 * self.a_b) if self.a_b > 0.0 else math.inf
-        self._learning = self.identify and w_hi > w_lo * 1.0001  # stop once known to 0.01 %
+        K.set_interval(self._P, self._S, float(w_lo), float(w_hi))
 
-    # ---- identification ----
+    # ---- thin wrappers of the compiled functions (tests check them one by one)
     def _identify(self, th: float, om: float) -> None:
-        th0, om0, T = self._prev
-        dt = self.dt
-        if abs(T) * dt * self.w_lo < 1e-7:  # too little excitation to learn anything useful
-            return
-        if (abs(om0) + abs(om)) * dt > 0.04:
-            # Over 0.02 rad per tick a plant simulated (or sampled) at this rate departs from the
-            # continuous model by more than the bound below accounts for: learn nothing.
-            return
-        gl = self.gl
-        if abs(om0) > 1e-9:
-            s_c = (math.cos(th0) - math.cos(th0 + om0 * dt)) / om0
-        else:
-            s_c = math.sin(th0) * dt
-        abar = abs(T) * self.w_hi + gl
-        err = gl * abar * dt**3 / 6.0 + 1e-9 + 1e-6 * abs(om - om0)
-        dv = om - om0
-        lo = (dv - gl * s_c - err) / (T * dt)
-        hi = (dv - gl * s_c + err) / (T * dt)
-        if lo > hi:
-            lo, hi = hi, lo
-        new_lo, new_hi = max(self.w_lo, lo), min(self.w_hi, hi)
-        if new_lo <= new_hi and (new_lo > self.w_lo or new_hi < self.w_hi):
-            self._set_interval(new_lo, new_hi)
-        # An empty intersection means the measurement left the model (e.g. an unmodelled disturbance):
-        # keep the old interval rather than trusting it.
+        K.identify(self._P, self._S, float(th), float(om))
 
-    # ---- per-face bounds ----
     def _accel_bound_inv(self, a_star: float, sig_sin: float, om0: float) -> float:
-        """Largest sigma*T (N m) whose worst-case face acceleration A(T) of (S2) is <= a_star.
-
-        A(T_f) = T_f w(T_f) + (g/L) min(1, base + kk |T_f|), w = w_hi for T_f >= 0 else w_lo, is
-        continuous, increasing and piecewise linear, so it is inverted piece by piece.
-        """
-        if a_star == -math.inf:
-            return -math.inf
-        dt, gl = self.dt, self.gl
-        base = sig_sin + abs(om0) * dt + 0.5 * gl * dt * dt
-        kk = 0.5 * self.w_hi * dt * dt
-        pos = a_star >= gl * min(1.0, base)
-        w, sgn = (self.w_hi, 1.0) if pos else (self.w_lo, -1.0)
-        t = (a_star - gl * base) / (w + sgn * gl * kk)
-        if base + kk * abs(t) > 1.0:
-            t = (a_star - gl) / w
-        return t
+        """Largest sigma*T (N m) whose worst-case face acceleration A(T) of (S2) is <= a_star."""
+        return K.accel_bound_inv(self._P, self._S, float(a_star), float(sig_sin), float(om0))
 
     def _accel(self, t_f: float, sig_sin: float, om0: float) -> float:
-        """A(T_f) of (S2): the worst-case face acceleration (rad/s^2) under sigma*T = t_f (N m); the
-        function :meth:`_accel_bound_inv` inverts (kept for the tests that check that inverse)."""
-        dt = self.dt
-        gl = self.gl
-        w = self.w_hi if t_f >= 0.0 else self.w_lo
-        delta = abs(om0) * dt + 0.5 * (abs(t_f) * self.w_hi + gl) * dt * dt
-        return t_f * w + gl * min(1.0, sig_sin + delta)
+        """A(T_f) of (S2): the worst-case face acceleration (rad/s^2) under sigma*T = t_f (N m)."""
+        return K.accel(self._P, self._S, float(t_f), float(sig_sin), float(om0))
 
     def _face_a_star(self, d0: float, v0: float) -> float:
         """Largest worst-case face acceleration A (rad/s^2) satisfying (S3) (i) and (ii)."""
-        return max_face_acceleration(d0, v0, self.dt, self.a_b, self.eps_d, self.lam, self.h_smooth)
+        return K.face_a_star(self._P, self._S, float(d0), float(v0))
 
     def _interval(self, th: float, om: float) -> tuple[float, float]:
         """Admissible torque interval [T_lo, T_hi] (N m) before the actuator box."""
-        s = math.sin(th)
-        if self.position:
-            t_hi = self._accel_bound_inv(self._face_a_star(self.upper - th, om), s, om)
-            t_lo = -self._accel_bound_inv(self._face_a_star(th - self.lower, -om), -s, om)
-        else:
-            a_star = (self.v_max - self.eps_v - om) / self.dt
-            t_hi = self._accel_bound_inv(a_star, s, om)
-            t_lo = -math.inf
-        return t_lo, t_hi
+        return K.interval(self._P, self._S, float(th), float(om))
 
+    def _inside(self, th: float, om: float) -> bool:
+        """True if (theta, theta_dot) lies in the set the filter keeps invariant: h_s >= 0 of (S1) for
+        both faces (position), theta_dot <= v_d - eps_v (velocity)."""
+        return bool(K.inside(self._P, self._S, float(th), float(om)))
+
+    def _violation(self, t: float, th: float, om: float) -> float:
+        """Exact worst-case violation (rad/s^2) of the tick conditions by torque t: max over the limits of
+        A_f(t) - A*_f, A_f of (S2) over the whole mass interval and tick (<= 0: admissible)."""
+        return K.violation(self._P, self._S, float(t), float(th), float(om))
+
+    def _least_violating(self, th: float, om: float, t_ref: float, t_lo: float, t_hi: float) -> float:
+        """When no torque is admissible: the candidate with the least :meth:`_violation`."""
+        return K.least_violating(self._P, self._S, float(th), float(om), float(t_ref), float(t_lo), float(t_hi))
+
+    # ---- the tick
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
-        th, om, t_ref = q[0], dq[0], u_ref[0]
-        U = self.U
-        if self._learning and self._prev is not None:
-            self._identify(th, om)
-        # Fast path: no torque in the box can make a constraint bind within this tick (the worst
-        # acceleration |theta_ddot| <= U w_hi + g/L is used for every face), so nothing to project.
-        vv = (om if om > 0.0 else -om) + self._a_abs_dt
-        if self.position:
-            # per face: h_end >= d - eps - vv dt - vv^2 / (2 a_b) for every torque; compare with the
-            # (S3) target computed from this tick's h_s
-            inv = self._inv_2ab
-            drop = vv * self.dt + vv * vv * inv
-            fast = True
-            for d, v in ((self.upper - th, om), (th - self.lower, -om)):
-                h0 = d - self.eps_d - (v * v * inv if v > 0.0 else 0.0)
-                if not d - self.eps_d - drop >= decay_target(h0, self.lam, self.h_smooth):  # NaN-safe
-                    fast = False
-                    break
-        else:
-            fast = om + self._a_abs_dt <= self.v_max - self.eps_v
-        if fast:  # implies h_s >= 0 for every limit: the tick starts inside the safe set
-            t = t_ref if -U <= t_ref <= U else (U if t_ref > U else -U)
-            self._prev = (th, om, t)
+        th, om, t_ref = float(q[0]), float(dq[0]), float(u_ref[0])
+        t, code = _tick(self._P, self._S, th, om, t_ref)
+        if code == _FAST:  # no torque in the box can bind this tick: the clipped reference, certified
             st = self.stats
             st.ticks += 1
             if t != t_ref:
@@ -295,7 +270,13 @@ class SampledPendulumFilter(SafetyFilter):
             out = (t,)
             self._last = (u_ref, out)
             return out
-        return self._project_slow(th, om, t_ref)
+        fallback = False
+        if self.backend == "osqp" and (code == _CERTIFIED or code == _OUTSIDE):
+            t_lo, t_hi = self._interval(th, om)
+            t, fallback = self._solve_osqp(t_ref, max(t_lo, -self.U), min(t_hi, self.U))
+        out = self._record((t_ref,), (t,), code == _CERTIFIED, fallback, (om,))
+        self._S[K.PREV_T] = out[0]
+        return out
 
     def free_ticks(self, q, dq, u_ref, n: int) -> int:
         """n if the reference torque, clipped to the actuator box, is admissible at each of the next n
@@ -307,18 +288,8 @@ class SampledPendulumFilter(SafetyFilter):
         :meth:`filter_tick` holds for that worst state (with the largest (S3) target,
         (1 - lam)^2 h_smooth / 4), every torque is admissible at every one of those ticks.
         """
-        th, om, t_ref = q[0], dq[0], u_ref[0]
-        dt = self.dt
-        a_abs = self._a_abs_dt / dt
-        horizon = n * dt
-        av = om if om > 0.0 else -om
-        vv = av + a_abs * (horizon + dt)
-        if self.position:
-            d = min(self.upper - th, th - self.lower) - av * horizon - 0.5 * a_abs * horizon * horizon
-            ok = d - self.eps_d - vv * dt - vv * vv * self._inv_2ab >= self._target_max
-        else:
-            ok = om + a_abs * (horizon + dt) <= self.v_max - self.eps_v
-        if not ok:
+        t_ref = u_ref[0]
+        if not _free_ok(self._P, self._S, float(q[0]), float(dq[0]), int(n)):
             return 0
         U = self.U
         t = t_ref if -U <= t_ref <= U else (U if t_ref > U else -U)
@@ -330,65 +301,8 @@ class SampledPendulumFilter(SafetyFilter):
         if a > st.peak_torque:
             st.peak_torque = a
         self._last = (u_ref, (t,))
-        self._prev = None  # identification uses consecutive ticks only: restart after the skipped ones
+        self._S[K.HAS_PREV] = 0.0  # identification uses consecutive ticks only: restart after the skipped ones
         return n
-
-    def _project_slow(self, th: float, om: float, t_ref: float) -> tuple[float, ...]:
-        U = self.U
-        fallback = False
-        try:
-            t_lo, t_hi = self._interval(th, om)
-            lo, hi = max(t_lo, -U), min(t_hi, U)
-            if lo <= hi:
-                certified = self._inside(th, om)
-                if self.backend == "osqp":
-                    t, fallback = self._solve_osqp(t_ref, lo, hi)
-                else:
-                    t = min(max(t_ref, lo), hi)
-            else:
-                # No admissible torque: the candidate with the least exact worst-case violation.
-                certified = False
-                t = self._least_violating(th, om, t_ref, t_lo, t_hi)
-        except (OverflowError, ZeroDivisionError, ValueError):  # an extreme state broke the float math
-            certified, t = False, (-U if om > 0.0 else (U if om < 0.0 else 0.0))
-        out = self._record((t_ref,), (t,), certified, fallback, (om,))
-        self._prev = (th, om, out[0])
-        return out
-
-    def _inside(self, th: float, om: float) -> bool:
-        """True if (theta, theta_dot) lies in the set the filter keeps invariant: h_s >= 0 of (S1) for
-        both faces (position), theta_dot <= v_d - eps_v (velocity)."""
-        if not self.position:
-            return om <= self.v_max - self.eps_v
-        inv = self._inv_2ab
-        for d, v in ((self.upper - th, om), (th - self.lower, -om)):
-            if not d - self.eps_d - (v * v * inv if v > 0.0 else 0.0) >= 0.0:
-                return False
-        return True
-
-    def _violation(self, t: float, th: float, om: float) -> float:
-        """Exact worst-case violation (rad/s^2) of the tick conditions by torque t: max over the limits of
-        A_f(t) - A*_f, A_f of (S2) over the whole mass interval and tick (<= 0: admissible)."""
-        s = math.sin(th)
-        big = 1e300  # keeps "no authority" (A* = -inf) comparable between candidates
-        if self.position:
-            up = self._accel(t, s, om) - max(self._face_a_star(self.upper - th, om), -big)
-            low = self._accel(-t, -s, om) - max(self._face_a_star(th - self.lower, -om), -big)
-            return max(up, low)
-        return self._accel(t, s, om) - max((self.v_max - self.eps_v - om) / self.dt, -big)
-
-    def _least_violating(self, th: float, om: float, t_ref: float, t_lo: float, t_hi: float) -> float:
-        """When no torque is admissible: among the interval's least-violating point, the agent's torque
-        clipped to the box, zero and full braking either way, the one whose exact worst-case violation
-        (:meth:`_violation`) is smallest (ties: the earlier one)."""
-        U = self.U
-        mid = -U if t_hi < -U else (U if t_lo > U else 0.5 * (t_lo + t_hi))
-        best, best_v = mid, math.inf
-        for t in (mid, min(max(t_ref, -U), U), 0.0, -U, U):
-            v = self._violation(t, th, om)
-            if v < best_v:
-                best, best_v = t, v
-        return best
 
     def _solve_osqp(self, t_ref: float, lo: float, hi: float) -> tuple[float, bool]:
         """The same 1-D QP min (T - T_ref)^2 s.t. lo <= T <= hi through OSQP (fallback counted)."""
@@ -404,3 +318,75 @@ class SampledPendulumFilter(SafetyFilter):
     def mass_interval(self) -> tuple[float, float]:
         """The identified mass interval (kg): always contains the true mass."""
         return (1.0 / self.w_hi, 1.0 / self.w_lo)
+
+
+class BatchSampledPendulumFilter(BatchFilter):
+    """N pendulum filters of one spec in arrays (see :mod:`.batch`): :meth:`filter_batch` is one compiled
+    loop over the envs calling the same per-env function as :meth:`SampledPendulumFilter.filter_tick`
+    (:func:`.kernels_pendulum.tick`) and the same accounting, so its decisions, flags and counters equal N
+    scalar filters' on the same inputs. Closed-form backend only.
+
+    Settings and validation come from one :class:`SampledPendulumFilter` built with the same arguments
+    (``template``); per env the state (identified interval of w = 1/m, previous tick) is a row of ``S``
+    (shape (N, kernels_pendulum.N_STATE)).
+    """
+
+    formulation = "sampled"
+
+    def __init__(self, spec: SafetySpec, n_envs: int, backend: str = "closed-form", **kw) -> None:
+        super().__init__(spec, n_envs)
+        if backend != "closed-form":
+            raise InvalidParameterError(
+                f"BatchSampledPendulumFilter: got backend={backend!r}; expected 'closed-form' (use "
+                "make_batch_filter, which falls back to N scalar filters for the OSQP backend)."
+            )
+        self.backend = backend
+        self.template = SampledPendulumFilter(spec, backend=backend, **kw)
+        self.guarantee = self.template.guarantee
+        self._P = self.template._P
+        self._S0 = self.template._S.copy()
+        self.S = np.tile(self._S0, (self.n_envs, 1))
+        self._stats = BatchStats.zeros(self.n_envs, 1)
+        self._out = np.empty((self.n_envs, 1))
+
+    def reset(self, mask=None) -> None:
+        """Forget the episode (identified interval, previous tick) of the envs where ``mask`` is True."""
+        self.S[self._mask(mask)] = self._S0
+
+    def filter_batch(self, q, dq, u_ref) -> np.ndarray:
+        """Torques (N m, shape (N, 1)) for states q, dq (rad, rad/s) and references u_ref (N m), each (N, 1)."""
+        N = self.n_envs
+        q = check_batch(q, N, 1, "q")
+        dq = check_batch(dq, N, 1, "dq")
+        u_ref = check_batch(u_ref, N, 1, "u_ref")
+        st = self._stats
+        out = np.empty((N, 1))
+        K.filter_batch(self._P, self.S, q, dq, u_ref, out, self.certified, self.intervened, st.ticks,
+                       st.intervened, st.uncertified, st.peak_torque, st.peak_command, st.last_u[:, 0],
+                       st.last_ref[:, 0])
+        return out
+
+    def pop_stats(self) -> BatchStats:
+        """Per-env counters since the last call (as :meth:`SafetyFilter.pop_stats`, env by env)."""
+        st = self._stats
+        np.maximum(st.peak_command, st.peak_torque, out=st.peak_command)
+        self._stats = BatchStats.zeros(self.n_envs, 1)
+        return st
+
+    @property
+    def mass_intervals(self) -> np.ndarray:
+        """The identified mass interval per env (kg), shape (N, 2): each contains that env's true mass."""
+        return np.column_stack([1.0 / self.S[:, K.W_HI], 1.0 / self.S[:, K.W_LO]])
+
+
+def batch_kernel(spec: SafetySpec, n_envs: int, backend: str = "closed-form", **kw):
+    """Factory for :data:`.batch.BATCH_KERNELS` ``["sampled"]``: the compiled batch filter when the spec's
+    sampled filter is :class:`SampledPendulumFilter` with the closed-form backend, else None."""
+    from .sampled import sampled_filter_class
+
+    if backend != "closed-form" or sampled_filter_class(spec) is not SampledPendulumFilter:
+        return None
+    return BatchSampledPendulumFilter(spec, n_envs, backend=backend, **kw)
+
+
+BATCH_KERNELS.setdefault("sampled", []).append(batch_kernel)
