@@ -4,6 +4,7 @@ Examples::
 
     safe-energy-gym train --env pendulum --safety sampled --out runs/pendulum
     safe-energy-gym train --out runs/pendulum --resume --timesteps 50000
+    safe-energy-gym train --env arm --n-envs 8 --vec native --out runs/arm8
 
 The run folder is locked for the whole command (a second ``train`` of it exits with code 2).
 """
@@ -13,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .config import BACKENDS, CONSTRAINTS, DEVICES, ENV_ALIASES, SAFETY_NAMES, TrainConfig
+from .config import BACKENDS, CONSTRAINTS, DEVICES, ENV_ALIASES, SAFETY_NAMES, VEC_CHOICES, TrainConfig
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -31,6 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timesteps", type=int, default=None,
                    help="env steps to train (summed over envs; with --resume: steps to add) (default: the recipe's)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the recipe's)")
+    p.add_argument("--vec", default="auto", metavar="{" + ",".join(VEC_CHOICES) + "}",
+                   help="how the envs are batched: native (the env's own vector env, gym.make_vec with "
+                        "vectorization_mode='vector_entry_point': physics and filter batched over the envs), dummy "
+                        "(SB3 DummyVecEnv of scalar envs), auto (native when --n-envs > 1 and the env has one; "
+                        "default). Not part of the saved config: a run may be resumed with either")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: 0)")
     p.add_argument("--mass-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
                    help="kg; each episode draws a mass log-uniformly from it (default: 0.1 10)")
@@ -98,10 +104,11 @@ def run_cli(args: argparse.Namespace) -> int:
         with lock_run_dir(args.out, exclusive=True, what="train --resume"):
             config = resolve_config(args)
             s = train(config, args.out, resume=True, progress_bar=not args.no_progress, verbose=args.verbose,
-                      log=log)
+                      log=log, vec=args.vec)
     else:
         config = resolve_config(args)
-        s = train(config, args.out, resume=False, progress_bar=not args.no_progress, verbose=args.verbose, log=log)
+        s = train(config, args.out, resume=False, progress_bar=not args.no_progress, verbose=args.verbose, log=log,
+                  vec=args.vec)
     rate = s["steps_per_s_this_run"]
     ret = s["mean_return_last100"]
     print(f"trained {s['timesteps_this_run']} steps (total {s['timesteps_total']}) in {s['wall_s_this_run']:.1f} s"

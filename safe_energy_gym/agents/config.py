@@ -30,7 +30,7 @@ from .recipes import get_recipe
 
 __all__ = [
     "ACTIVATIONS", "BACKENDS", "CONSTRAINTS", "DEVICES", "ENV_ALIASES", "FORMULATION_OF", "SAFETY_ALIASES",
-    "SAFETY_CHOICES", "SAFETY_NAMES", "PPOParams", "TrainConfig", "canonical_safety", "make_config",
+    "SAFETY_CHOICES", "SAFETY_NAMES", "VEC_CHOICES", "PPOParams", "TrainConfig", "canonical_safety", "make_config",
     "resolve_env_id", "short_name",
 ]
 
@@ -49,6 +49,11 @@ FORMULATION_OF: dict[str, str | None] = {"sampled": "sampled", "energy": "sample
                                          "model-based": "model-based", "none": None}
 BACKENDS = ("closed-form", "osqp")
 DEVICES = ("cpu", "cuda", "auto")
+#: ``train --vec`` choices (how the ``n_envs`` envs are batched; not part of :class:`TrainConfig`, so a run may be
+#: resumed with another): auto (native when n_envs > 1 and the id has a vector entry point, else dummy), native
+#: (``gym.make_vec(..., vectorization_mode="vector_entry_point")`` through
+#: :class:`~safe_energy_gym.agents.vec_env.GymnasiumVecEnv`), dummy (SB3 DummyVecEnv of scalar envs).
+VEC_CHOICES = ("auto", "native", "dummy")
 
 def canonical_safety(name: str) -> str:
     """The current name of a ``--safety`` value (``energy`` -> ``sampled``; the others unchanged)."""

@@ -20,7 +20,7 @@ from typing import Any
 
 from .. import __version__
 from .callbacks import SafetyTally, make_callbacks
-from .config import TrainConfig
+from .config import VEC_CHOICES, TrainConfig
 from .deps import import_sb3
 from .envs import EPISODE_INFO_KEYS, check_buildable, make_env_from_config
 from .storage import (
@@ -44,9 +44,55 @@ from .storage import (
 )
 
 
-def make_vec_env(config: TrainConfig, monitor_dir: Path | None = None, append_monitor: bool = False) -> Any:
-    """A ``DummyVecEnv`` of ``config.n_envs`` filtered envs, each in an SB3 ``Monitor`` recording the cost."""
+def vector_env_id(config: TrainConfig) -> str:
+    """The id whose native vector env ``config`` trains on: the env id, or its ``Safe...`` twin when filtered."""
+    from ..safe_envs import safe_id
+
+    return config.env_id if config.formulation is None else safe_id(config.env_id)
+
+
+def resolve_vec(config: TrainConfig, vec: str = "auto") -> str:
+    """``"native"`` or ``"dummy"``: which vectorization ``make_vec_env(config, vec=vec)`` builds."""
+    from .. import register_envs
+    from ..errors import InvalidParameterError
+
+    if vec not in VEC_CHOICES:
+        raise InvalidParameterError(f"--vec: got {vec!r}; expected one of {', '.join(VEC_CHOICES)}.")
+    if vec == "dummy":
+        return "dummy"
+    register_envs()
     import_sb3(config.torch_threads)
+    from .vec_env import has_vector_entry_point
+
+    native_ok = has_vector_entry_point(vector_env_id(config))
+    if vec == "native" and not native_ok:
+        raise InvalidParameterError(
+            f"--vec native: {vector_env_id(config)} has no native vector env (no vector_entry_point); "
+            "pass --vec dummy (or auto) to train on SB3's DummyVecEnv of scalar envs."
+        )
+    return "native" if native_ok and (vec == "native" or config.n_envs > 1) else "dummy"
+
+
+def make_vec_env(config: TrainConfig, monitor_dir: Path | None = None, append_monitor: bool = False,
+                 vec: str = "auto") -> Any:
+    """``config.n_envs`` filtered envs as one SB3 ``VecEnv`` recording the episode cost (``vec``: see
+    :data:`VEC_CHOICES`): the native vector env in a
+    :class:`~safe_energy_gym.agents.vec_env.GymnasiumVecEnv`, or a ``DummyVecEnv`` of envs each in an SB3
+    ``Monitor``; with ``monitor_dir`` either writes one Monitor CSV per env there."""
+    import_sb3(config.torch_threads)
+    if resolve_vec(config, vec) == "native":
+        from .vec_env import GymnasiumVecEnv, make_vector_env
+
+        kwargs: dict[str, Any] = {"constraint": config.constraint, "mass_range": tuple(config.mass_range)}
+        if config.formulation is not None:
+            kwargs.update(formulation=config.formulation, backend=config.backend)
+        venv = make_vector_env(vector_env_id(config), config.n_envs, **kwargs)
+        try:
+            return GymnasiumVecEnv(venv, monitor_dir=monitor_dir, append_monitor=append_monitor,
+                                   env_id=config.env_id, info_keywords=EPISODE_INFO_KEYS)
+        except BaseException:
+            venv.close()
+            raise
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -127,13 +173,16 @@ def _episode_stats(model) -> dict:
 
 
 def train(config: TrainConfig, out: str | os.PathLike[str], resume: bool = False, progress_bar: bool = True,
-          verbose: int = 0, log: Callable[[str], object] | None = None) -> dict[str, Any]:
+          verbose: int = 0, log: Callable[[str], object] | None = None, vec: str = "auto") -> dict[str, Any]:
     """Train (or, with ``resume``, continue) PPO per ``config``; write the run into ``out``; return the summary.
 
     ``config.timesteps`` env steps are added to the model's count (so a resumed run continues it).
-    ``log(msg)`` (optional) receives one-line progress notes. The summary (also ``train_summary.json``):
+    ``log(msg)`` (optional) receives one-line progress notes. ``vec`` (:data:`VEC_CHOICES`): the native vector
+    env (default when ``config.n_envs`` > 1 and the id has one) or SB3's DummyVecEnv; either gives the same run
+    folder, and a run may be resumed with the other. The summary (also ``train_summary.json``):
     ``timesteps_total``, ``timesteps_this_run``, ``violations_total`` / ``violations_this_run`` (steps with
-    cost > 0, all envs), ``safety`` (the :class:`SafetyTally` totals), timing and episode statistics.
+    cost > 0, all envs), ``safety`` (the :class:`SafetyTally` totals), ``vec_env`` (native | dummy), timing
+    and episode statistics.
 
     ``out`` is locked (exclusively) for the whole call: another process training or evaluating into it
     gets a :class:`~safe_energy_gym.agents.storage.RunDirBusyError`. With ``resume`` the whole folder is
@@ -153,6 +202,7 @@ def train(config: TrainConfig, out: str | os.PathLike[str], resume: bool = False
         from ..errors import InvalidParameterError
 
         raise InvalidParameterError("--device cuda: torch sees no CUDA device here; pass --device cpu (or auto).")
+    kind = resolve_vec(config, vec)  # an unknown --vec, or native for an id without one, fails before anything
     if not resume:  # (on resume, load_run builds the env: a damaged folder is reported before any env warning)
         check_buildable(config)  # fails on an unsupported env/filter combination before anything is written
     created = None if resume else make_dirs(out)
@@ -162,13 +212,14 @@ def train(config: TrainConfig, out: str | os.PathLike[str], resume: bool = False
             folder = load_run(out, what, config) if resume else None
             check_writable(out)
             remove_stale_temporaries(out)
-            return _train_locked(config, out, folder, progress_bar, verbose, log)
+            return _train_locked(config, out, folder, progress_bar, verbose, log, kind)
         except BaseException:
             remove_created_dirs(out, created)  # only if still empty: a failure before anything was written
             raise
 
 
-def _train_locked(config: TrainConfig, out: Path, folder, progress_bar: bool, verbose: int, log) -> dict:
+def _train_locked(config: TrainConfig, out: Path, folder, progress_bar: bool, verbose: int, log,
+                  vec: str = "dummy") -> dict:
     """The body of :func:`train`, with ``out`` locked and (``folder``: the loaded run on resume) checked."""
     from stable_baselines3 import PPO
 
@@ -178,11 +229,11 @@ def _train_locked(config: TrainConfig, out: Path, folder, progress_bar: bool, ve
     if tb is None:
         warnings.warn('TensorBoard is not installed: no logs (pip install "safe-energy-gym[train]").', stacklevel=3)
     try:
-        vec = make_vec_env(config, monitor_dir=out / MONITOR_DIR, append_monitor=resume)
+        venv = make_vec_env(config, monitor_dir=out / MONITOR_DIR, append_monitor=resume, vec=vec)
     except OSError as exc:
         raise RunDirError(f"--out: cannot write the Monitor logs into {out / MONITOR_DIR} ({exc}); fix the "
                           "folder's permissions, or choose another --out.") from exc
-    env = normalize(vec, config, folder.stats if resume else None)
+    env = normalize(venv, config, folder.stats if resume else None)
     try:
         if resume:
             model = PPO.load(out / MODEL, env=env, device=config.device, tensorboard_log=tb, verbose=verbose)
@@ -204,6 +255,7 @@ def _train_locked(config: TrainConfig, out: Path, folder, progress_bar: bool, ve
         return {
             "library_version": __version__, "env_id": config.env_id, "constraint": config.constraint,
             "safety_filter": config.safety, "backend": config.backend, "finished": finished, "runs": runs,
+            "vec_env": vec, "n_envs": config.n_envs,
             "timesteps_total": int(model.num_timesteps), "timesteps_this_run": steps,
             "violations_total": s["violations"], "violations_this_run": s["this_run"]["violations"],
             "wall_s_this_run": wall, "steps_per_s_this_run": steps / wall if wall > 0 else None,
@@ -215,7 +267,7 @@ def _train_locked(config: TrainConfig, out: Path, folder, progress_bar: bool, ve
         s = summary(finished)
         try:
             save_config(out, config)
-            if env is not vec:
+            if env is not venv:
                 save_vecnormalize(out, env)
             save_model(out, model)
             write_json_atomic(out / SUMMARY, s)
@@ -228,7 +280,7 @@ def _train_locked(config: TrainConfig, out: Path, folder, progress_bar: bool, ve
     callbacks = make_callbacks(tally, checkpoint, config.checkpoint_every)
     if log:
         log(f"training {config.env_id} ({config.constraint}), safety filter: {config.safety}, "
-            f"{config.timesteps} steps from step {start_steps} -> {out}")
+            f"{config.timesteps} steps from step {start_steps}, {config.n_envs} envs ({vec} vector env) -> {out}")
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="rich is experimental")  # tqdm.rich, used by SB3's bar
