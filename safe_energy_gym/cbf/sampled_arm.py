@@ -41,46 +41,33 @@ What is NOT proven here (stated plainly, measured instead by the adversarial ben
 - the braking authority a_b is a constant chosen for the default box, arm and actuator (it must hold
   against gravity and the centrifugal terms at the speeds the barrier allows); it is not derived.
 When no admissible torque exists the filter returns the least-violating one with certified=False.
+
+The per-tick decision is compiled (:mod:`.kernels_arm`, one copy of the math): the scalar filter calls
+it once per tick, :class:`SampledArmBatchFilter` loops it over N envs (``make_batch_filter("sampled",
+spec, N)``). The OSQP backend keeps its projection in Python around the same compiled pieces.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._validate import check_count, check_flag, check_real
 from ..errors import InvalidParameterError
+from . import kernels_arm as K
 from .base import SafetyFilter
-from .braking import max_face_acceleration
+from .batch import BATCH_KERNELS, BatchFilter, BatchStats, check_batch
 from .constraints import PositionLimits, VelocityLimit
 from .qp2 import project_polygon
 from .spec import SafetySpec
 
 
-class SampledArmFilter(SafetyFilter):
-    """Sampled-data filter for :class:`~safe_energy_gym.models.TwoLinkArm` (see module docstring).
+class _ArmSettings:
+    """Validated settings of the arm filter and their compiled form (cfg, faces arrays), shared by the
+    scalar and the batched filter."""
 
-    a_b: braking deceleration of the barrier (m/s^2). lam in (0, 1]: discrete decay rate. eps_d (m),
-    eps_v (m/s): margins. drift: scale of the within-tick drift margin. identify: online mass box.
-    """
-
-    formulation = "sampled"
-    OSQP_MAX_CUTS = 48
-
-    def __init__(
-        self,
-        spec: SafetySpec,
-        backend: str = "closed-form",
-        a_b: float = 3.0,
-        lam: float = 0.05,
-        h_smooth: float = 0.02,
-        eps_d: float = 1e-4,
-        eps_v: float = 1e-4,
-        drift: float = 0.3,
-        identify: bool = True,
-        max_exchange: int = 8,
-        lam_v: float = 0.2,
-    ) -> None:
-        super().__init__(spec, backend)
+    def _init_settings(self, spec, a_b, lam, h_smooth, eps_d, eps_v, drift, identify, max_exchange, lam_v):
         if spec.n != 2 or not hasattr(spec.model, "jacobian"):
             raise InvalidParameterError("SampledArmFilter: expected the TwoLinkArm model (2 joints).")
         name = "SampledArmFilter."
@@ -117,11 +104,11 @@ class SampledArmFilter(SafetyFilter):
                 self.faces.append((k, 1.0, ws.upper[k]))
                 self.faces.append((k, -1.0, ws.lower[k]))
         self.box0 = (spec.mass_range[0], spec.mass_range[1], spec.mass_range[0], spec.mass_range[1])
-        self._osqp = None
-        self.exchange_rounds = 0
-        self.not_converged = 0  # ticks where the cutting planes did not converge (counted, uncertified)
-        self.infeasible = 0  # ticks with no admissible torque (counted, uncertified)
-        self.reset()
+        self._cfg = K.make_cfg(self.l, self.g, self.U, self.dt, self.a_b, self.lam, self.h_smooth, self.eps_d,
+                               self.eps_v, self.drift, self.lam_v, self.max_exchange, self.identify,
+                               self.velocity, self.box0)
+        self._faces = np.array(self.faces, dtype=np.float64).reshape(-1, 3)
+        self._act, self._rows, self._poly = K.make_scratch(self.max_exchange)
         self.guarantee = {
             "certified_config": False,  # see "what is NOT proven" in the module docstring
             "reason": "the arm's within-tick drift margin, identification error margin and braking authority "
@@ -134,198 +121,138 @@ class SampledArmFilter(SafetyFilter):
             "proven": "exact worst case over the mass box of every face acceleration; rigorous cuts",
             "heuristic": "within-tick drift margin, identification error margin, braking authority a_b",
         }
+
+
+class SampledArmFilter(_ArmSettings, SafetyFilter):
+    """Sampled-data filter for :class:`~safe_energy_gym.models.TwoLinkArm` (see module docstring).
+
+    a_b: braking deceleration of the barrier (m/s^2). lam in (0, 1]: discrete decay rate. eps_d (m),
+    eps_v (m/s): margins. drift: scale of the within-tick drift margin. identify: online mass box.
+    """
+
+    formulation = "sampled"
+    OSQP_MAX_CUTS = 48
+
+    def __init__(
+        self,
+        spec: SafetySpec,
+        backend: str = "closed-form",
+        a_b: float = 3.0,
+        lam: float = 0.05,
+        h_smooth: float = 0.02,
+        eps_d: float = 1e-4,
+        eps_v: float = 1e-4,
+        drift: float = 0.3,
+        identify: bool = True,
+        max_exchange: int = 8,
+        lam_v: float = 0.2,
+    ) -> None:
+        super().__init__(spec, backend)
+        self._init_settings(spec, a_b, lam, h_smooth, eps_d, eps_v, drift, identify, max_exchange, lam_v)
+        self._osqp = None
+        self._st = np.zeros(K.ST_SIZE)  # the per-env state (kernels_arm: box, previous tick, counters)
+        self.reset()
         self._check_guarantee_config()
 
     def reset(self) -> None:
         self._reset_solvers()
-        self.box = self.box0  # (m1_lo, m1_hi, m2_lo, m2_hi) kg
-        self._prev = None
-        self._tick_no = 0
+        K.reset_state(self._cfg, self._st)
 
+    # ---------------------------------------------------------------- state (views of the state array)
     @property
     def mass_box(self) -> tuple[float, float, float, float]:
         """Identified (m1_lo, m1_hi, m2_lo, m2_hi) in kg."""
-        return self.box
+        return tuple(float(x) for x in self._st[K.S_BOX:K.S_BOX + 4])
 
-    # ---------------------------------------------------------------- joint-space functionals
-    def _tick_terms(self, q1, q2, w1, w2):
-        """Per-tick constants of (A2): c = cos q1, s^2, E2-hat entries, H and E2-hat b2, J, J_dot qdot."""
-        lv, g = self.l, self.g
-        c, s = math.cos(q1), math.sin(q1)
-        a = q1 - q2
-        ca, sa, c2, s2 = math.cos(a), math.sin(a), math.cos(q2), math.sin(q2)
-        b1y = -g * lv * s2
-        b2x = lv * lv * s * (-w2 * w2) + g * lv * sa
-        b2y = lv * lv * s * (-w1 * w1 + 2.0 * w1 * w2) + g * lv * (-s2 - sa)
-        oc = 1.0 - c
-        H = (b2x + oc * b1y, b1y)
-        E2b2 = (2.0 * oc * b2x + oc * b2y, oc * b2x + b2y)
-        J = ((lv * ca, lv * (c2 - ca)), (lv * sa, lv * (-s2 - sa)))
-        wa = w1 - w2
-        jd = (lv * (-s2 * w2 * w2 - sa * wa * wa), lv * (-c2 * w2 * w2 + ca * wa * wa))
-        p = (lv * s2 + lv * sa, lv * c2 - lv * ca)
-        pd = (J[0][0] * w1 + J[0][1] * w2, J[1][0] * w1 + J[1][1] * w2)
-        return oc, s * s, H, E2b2, J, jd, p, pd
+    @property
+    def box(self) -> tuple[float, float, float, float]:
+        """The identified mass box (m1_lo, m1_hi, m2_lo, m2_hi), kg (settable, e.g. to test known masses)."""
+        return self.mass_box
 
-    def _functional(self, cx, cy, c0, oc, s2, H, E2b2):
-        """Mass-free pieces of L = c^T qddot + c0 (A2): (cx, e20, e21, beta, gamma, c0)."""
-        e20 = 2.0 * oc * cx + oc * cy
-        e21 = oc * cx + cy
-        beta = cx * H[0] + cy * H[1]
-        gamma = cx * E2b2[0] + cy * E2b2[1]
-        return (cx, e20, e21, beta, gamma, c0)
+    @box.setter
+    def box(self, value) -> None:
+        self._st[K.S_BOX:K.S_BOX + 4] = [float(x) for x in value]
+
+    @property
+    def _prev(self):
+        """The previous tick (q1, q2, w1, w2, (u0, u1)) the identification uses, or None."""
+        st = self._st
+        if not st[K.S_HASPREV]:
+            return None
+        p = [float(x) for x in st[K.S_PREV:K.S_PREV + 6]]
+        return (p[0], p[1], p[2], p[3], (p[4], p[5]))
+
+    @_prev.setter
+    def _prev(self, value) -> None:
+        if value is None:
+            self._st[K.S_HASPREV] = 0.0
+            return
+        q1, q2, w1, w2, u = value
+        self._st[K.S_PREV:K.S_PREV + 6] = (q1, q2, w1, w2, u[0], u[1])
+        self._st[K.S_HASPREV] = 1.0
+
+    @property
+    def _tick_no(self) -> int:
+        return int(self._st[K.S_TICKNO])
+
+    @property
+    def not_converged(self) -> int:
+        """Ticks where the cutting planes did not converge (counted, uncertified)."""
+        return int(self._st[K.S_NOTCONV])
+
+    @property
+    def infeasible(self) -> int:
+        """Ticks with no admissible torque (counted, uncertified)."""
+        return int(self._st[K.S_INFEAS])
+
+    @property
+    def exchange_rounds(self) -> int:
+        """The most cutting-plane rounds any tick needed."""
+        return int(self._st[K.S_ROUNDS])
+
+    # ---------------------------------------------------------------- the compiled pieces, one at a time
+    def _limits(self, q1, q2, w1, w2):
+        """The tick's functionals with their bounds: (list of (f, rhs) meaning max_m L(u, m) <= rhs, s^2,
+        inside), f the 6 mass-free pieces of (A2); inside: the tick starts in the invariant set (h_s >= 0
+        for every face, and x_e_dot <= v_d - eps_v for the velocity limit)."""
+        n, s2, inside = K.limits(self._cfg, self._faces, self._st[K.S_BOX:K.S_BOX + 4], float(q1), float(q2),
+                                 float(w1), float(w2), self._act)
+        act = self._act
+        return [(tuple(float(x) for x in act[i, :6]), float(act[i, 6])) for i in range(n)], float(s2), bool(inside)
+
+    def _worst(self, f, u0, u1, s2):
+        """Exact max over the mass box of L(u, m) and its argmax (val, (m1, m2)) (<= 8 candidates)."""
+        val, m1, m2 = K.worst(np.asarray(f[:6], dtype=np.float64), float(u0), float(u1), float(s2),
+                              self._st[K.S_BOX:K.S_BOX + 4], self.l)
+        return float(val), (float(m1), float(m2))
 
     def _row(self, f, m1, m2, s2):
         """(kx, ky, k0) with L = kx u0 + ky u1 + k0 at masses (m1, m2)."""
-        cx, e20, e21, beta, gamma, c0 = f
-        den = self.l * self.l * (m1 + s2 * m2)
-        return ((cx * m1 + e20 * m2) / (m2 * den), e21 / den, (-beta * m1 - gamma * m2) / den + c0)
-
-    def _worst(self, f, u0, u1, s2):
-        """Exact max over the mass box of L(u, m) and its argmax: m1 at an end (L is monotone in m1),
-        m2 at an end or at a root of (a2 m1 - a1 s^2) m2^2 - 2 a0 s^2 m2 - a0 m1 = 0."""
-        cx, e20, e21, beta, gamma, c0 = f
-        al1 = cx * u0
-        al2 = e20 * u0 + e21 * u1
-        l2 = self.l * self.l
-        m1lo, m1hi, m2lo, m2hi = self.box
-        best, arg = -math.inf, (m1lo, m2lo)
-        for m1 in (m1lo, m1hi):
-            a0 = al1 * m1
-            a1 = al2 - beta * m1
-            a2 = -gamma
-            cands = [m2lo, m2hi]
-            A = a2 * m1 - a1 * s2
-            B = -2.0 * a0 * s2
-            C = -a0 * m1
-            if A != 0.0:
-                disc = B * B - 4.0 * A * C
-                if disc >= 0.0:
-                    sq = math.sqrt(disc)
-                    for root in ((-B + sq) / (2.0 * A), (-B - sq) / (2.0 * A)):
-                        if m2lo < root < m2hi:
-                            cands.append(root)
-            elif B != 0.0:
-                root = -C / B
-                if m2lo < root < m2hi:
-                    cands.append(root)
-            for m2 in cands:
-                val = (a0 + a1 * m2 + a2 * m2 * m2) / (l2 * m2 * (m1 + s2 * m2)) + c0
-                if val > best:
-                    best, arg = val, (m1, m2)
-        return best, arg
-
-    def _scale(self, f, s2):
-        """Cheap upper bound on |L| over the torque box and the mass box (for screening and drift)."""
-        cx, e20, e21, beta, gamma, c0 = f
-        m1lo, _, m2lo, m2hi = self.box
-        l2 = self.l * self.l
-        den = m1lo + s2 * m2lo
-        g_ratio = min(1.0 / max(s2, 1e-300), m2hi / m1lo)  # bounds m2 / (m1 + s^2 m2)
-        return (
-            (abs(cx) / m2lo + abs(e20) / den) * self.U[0] + abs(e21) / den * self.U[1]
-            + abs(beta) + abs(gamma) * g_ratio
-        ) / l2 + abs(c0)
-
-    # ---------------------------------------------------------------- face machinery
-    def _a_star(self, d0: float, v0: float) -> float:
-        return max_face_acceleration(d0, v0, self.dt, self.a_b, self.eps_d, self.lam, self.h_smooth)
-
-    def _phi(self, q1, q2, w1, w2):
-        lv, g = self.l, self.g
-        s = math.sin(q1)
-        sq2, sa = math.sin(q2), math.sin(q1 - q2)
-        return (0.0, g * lv * sq2), (lv * lv * s * (w2 * w2 - w1 * w2) - g * lv * sa, g * lv * (sq2 + sa))
-
-    def _mom(self, q1, w1, w2):
-        l2 = self.l * self.l
-        c = math.cos(q1)
-        return (0.0, l2 * w2), (l2 * (w1 + (c - 1.0) * w2), l2 * ((c - 1.0) * w1 + (2.0 - 2.0 * c) * w2))
-
-    def _identify(self, q1, q2, w1, w2) -> None:
-        p1, p2, v1, v2, u = self._prev
-        dt, lv, g = self.dt, self.l, self.g
-        if (abs(v1) + abs(v2) + abs(w1) + abs(w2)) * dt > 0.04:
-            return  # the tick turns too far for the plant's own integrator to match the model
-        m0a, m0b = self._mom(p1, v1, v2)
-        m1a, m1b = self._mom(q1, w1, w2)
-        f0a, f0b = self._phi(p1, p2, v1, v2)
-        f1a, f1b = self._phi(q1, q2, w1, w2)
-        # c_i (vector over joints j) for mass i
-        c1 = [m1a[j] - m0a[j] - 0.5 * dt * (f0a[j] + f1a[j]) for j in range(2)]
-        c2 = [m1b[j] - m0b[j] - 0.5 * dt * (f0b[j] + f1b[j]) for j in range(2)]
-        # error margin of the trapezoid: dt * osc(phi) over the tick, with the acceleration inside the
-        # tick taken as 2x the measured mean plus 1 rad/s^2 (not a proof, see module docstring)
-        acc = 2.0 * max(abs(w1 - v1), abs(w2 - v2)) / dt + 1.0
-        V = max(abs(v1), abs(v2), abs(w1), abs(w2)) + acc * dt
-        dq = V * dt
-        dqd = acc * dt
-        osc1 = g * lv * dq
-        osc2 = lv * lv * (2.5 * V * dqd + 1.5 * V * V * dq) + 4.0 * g * lv * dq
-        m1hi, m2hi = self.box[1], self.box[3]
-        err = dt * (m1hi * osc1 + m2hi * osc2) + 1e-9 + 1e-6 * (abs(u[0]) + abs(u[1])) * dt
-        strips = []
-        for j in range(2):
-            a, b, rhs = c1[j], c2[j], u[j] * dt
-            strips.append((a, b, rhs + err))
-            strips.append((-a, -b, -rhs + err))
-        box = _clip_box(self.box, strips)
-        if box is not None:
-            self.box = box
+        kx, ky, k0 = K.row_at(np.asarray(f[:6], dtype=np.float64), float(m1), float(m2), float(s2), self.l)
+        return float(kx), float(ky), float(k0)
 
     # ---------------------------------------------------------------- the filter
-    def _limits(self, q1, q2, w1, w2):
-        """The tick's functionals with their bounds: (list of (f, rhs) meaning max_m L(u, m) <= rhs, s^2,
-        inside), inside: the tick starts in the invariant set (h_s >= 0 for every face, and
-        x_e_dot <= v_d - eps_v for the velocity limit)."""
-        oc, s2, H, E2b2, J, jd, p, pd = self._tick_terms(q1, q2, w1, w2)
-        dt, lv = self.dt, self.l
-        speed = math.hypot(w1, w2)
-        out = []
-        specs = []
-        inside = True
-        inv_2ab = 0.5 / self.a_b
-        for k, sig, bound in self.faces:
-            d, v = sig * (bound - p[k]), sig * pd[k]
-            if not d - self.eps_d - (v * v * inv_2ab if v > 0.0 else 0.0) >= 0.0:
-                inside = False
-            specs.append((sig * J[k][0], sig * J[k][1], sig * jd[k], self._a_star(d, v)))
-        if self.velocity is not None:
-            k, v_max = self.velocity
-            if not pd[k] <= v_max - self.eps_v:
-                inside = False
-            specs.append((J[k][0], J[k][1], jd[k], self.lam_v * (v_max - self.eps_v - pd[k]) / dt))
-        for cx, cy, c0, a_star in specs:
-            f = self._functional(cx, cy, c0, oc, s2, H, E2b2)
-            S = self._scale(f, s2)
-            e = self.drift * S * (speed * dt + 0.5 * S * dt * dt / lv)
-            if a_star - e >= S:
-                continue  # cannot bind for any torque in the box and any mass
-            out.append((f, a_star - e))
-        return out, s2, inside
-
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
-        q1, q2, w1, w2 = q[0], q[1], dq[0], dq[1]
-        b = self.box
-        if self.identify and self._prev is not None:
-            # every tick while a mass is known to worse than 5 %, then every 8th tick (any subset of
-            # ticks keeps the set rigorous; this only trades learning speed for time)
-            self._tick_no += 1
-            if b[1] > b[0] * 1.05 or b[3] > b[2] * 1.05 or not self._tick_no & 7:
-                self._identify(q1, q2, w1, w2)
+        q1, q2, w1, w2 = float(q[0]), float(q[1]), float(dq[0]), float(dq[1])
+        if self.backend != "osqp":
+            u0, u1, certified = K.arm_tick(self._cfg, self._faces, self._st, self._act, self._rows, self._poly,
+                                           q1, q2, w1, w2, float(u_ref[0]), float(u_ref[1]))
+            return self._record(u_ref, (u0, u1), certified, False, dq)
+        st = self._st
+        K.begin_tick(self._cfg, st, q1, q2, w1, w2, self._rows[:4], self._poly)
         fallback = False
         try:
             u, certified, fallback = self._solve_tick(q1, q2, w1, w2, u_ref)
         except (OverflowError, ZeroDivisionError, ValueError, FloatingPointError):
             # an extreme state (e.g. speeds of 1e6 rad/s) broke the float math: brake, uncertified
             u, certified = self._brake_torque(dq), False
-        u = self._record(u_ref, u, certified, fallback, dq)
-        self._prev = (q1, q2, w1, w2, u)
-        return u
+        K.end_tick(self._cfg, st, q1, q2, w1, w2, float(u[0]), float(u[1]))
+        return self._record(u_ref, u, certified, fallback, dq)
 
     def _solve_tick(self, q1, q2, w1, w2, u_ref):
-        """(u, certified, fallback) for one tick: cutting planes on the semi-infinite QP; when they fail,
-        the candidate with the least exact worst-case violation (:meth:`_least_violating`)."""
+        """(u, certified, fallback) for one tick with the OSQP projection: the cutting planes of
+        :func:`.kernels_arm.solve_tick` around :meth:`_project`; when they fail, the candidate with the
+        least exact worst-case violation (:meth:`_least_violating`)."""
         active, s2, inside = self._limits(q1, q2, w1, w2)
         U0, U1 = self.U
         rows = [(1.0, 0.0, U0), (-1.0, 0.0, U0), (0.0, 1.0, U1), (0.0, -1.0, U1)]
@@ -334,9 +261,7 @@ class SampledArmFilter(SafetyFilter):
         backoff = 1e-4
         rounds = 0
         converged = True
-        # Cutting planes on the semi-infinite QP: every row is the exact constraint at one mass of the
-        # box, so the projection onto the rows found so far is a relaxation; stop when the exact worst
-        # case over the box (_worst) holds for the current point.
+        st = self._st
         while active:
             added = False
             for f, rhs in active:
@@ -344,8 +269,6 @@ class SampledArmFilter(SafetyFilter):
                 if val != val or rhs != rhs:
                     raise FloatingPointError("non-finite worst case")
                 if val > rhs:
-                    # the cut is tightened by a small back-off so that the cutting planes stop after
-                    # finitely many rounds with a point that satisfies the exact constraint
                     kx, ky, k0 = self._row(f, m1, m2, s2)
                     rows.append((kx, ky, rhs - k0 - backoff * (1.0 + abs(rhs))))
                     added = True
@@ -354,15 +277,15 @@ class SampledArmFilter(SafetyFilter):
             rounds += 1
             if rounds > self.max_exchange:
                 converged = False  # not converged: the point is not proven admissible
-                self.not_converged += 1
+                st[K.S_NOTCONV] += 1
                 break
             x, y, feas, fb = self._project(u_ref, rows)
             fallback = fallback or fb
             if not feas:
                 converged = False
-                self.infeasible += 1
+                st[K.S_INFEAS] += 1
                 break
-        self.exchange_rounds = max(self.exchange_rounds, rounds)
+        st[K.S_ROUNDS] = max(st[K.S_ROUNDS], rounds)
         u = (min(max(x, -U0), U0), min(max(y, -U1), U1))
         if converged:
             return u, inside, fallback
@@ -408,25 +331,70 @@ class SampledArmFilter(SafetyFilter):
         return sol.x[0], sol.x[1], True, fb
 
 
-def _clip_box(box, halfplanes):
-    """Bounding box of {m in box : a m1 + b m2 <= c for (a, b, c)}, or None if empty (Sutherland-Hodgman)."""
-    m1lo, m1hi, m2lo, m2hi = box
-    poly = [(m1lo, m2lo), (m1hi, m2lo), (m1hi, m2hi), (m1lo, m2hi)]
-    for a, b, c in halfplanes:
-        out = []
-        n = len(poly)
-        for i in range(n):
-            P, Q = poly[i], poly[(i + 1) % n]
-            fp = a * P[0] + b * P[1] - c
-            fq = a * Q[0] + b * Q[1] - c
-            if fp <= 0.0:
-                out.append(P)
-            if (fp < 0.0 < fq) or (fq < 0.0 < fp):
-                t = fp / (fp - fq)
-                out.append((P[0] + t * (Q[0] - P[0]), P[1] + t * (Q[1] - P[1])))
-        poly = out
-        if not poly:
-            return None
-    xs = [v[0] for v in poly]
-    ys = [v[1] for v in poly]
-    return (max(m1lo, min(xs)), min(m1hi, max(xs)), max(m2lo, min(ys)), min(m2hi, max(ys)))
+class SampledArmBatchFilter(_ArmSettings, BatchFilter):
+    """N arm filters of one spec (closed-form backend) in arrays: ``filter_batch`` is one compiled loop
+    over the envs calling the scalar filter's own per-tick function (:func:`.kernels_arm.arm_tick`), so
+    its decisions equal :class:`SampledArmFilter`'s env by env. Settings as :class:`SampledArmFilter`.
+
+    Per env: the identified mass box (``mass_box``, (N, 4) kg), the previous tick, the counters;
+    ``certified`` / ``intervened`` (N,) bool for the last call; ``pop_stats()``; ``reset(mask)``.
+    """
+
+    formulation = "sampled"
+    backend = "closed-form"
+
+    def __init__(self, spec: SafetySpec, n_envs: int, a_b: float = 3.0, lam: float = 0.05, h_smooth: float = 0.02,
+                 eps_d: float = 1e-4, eps_v: float = 1e-4, drift: float = 0.3, identify: bool = True,
+                 max_exchange: int = 8, lam_v: float = 0.2) -> None:
+        BatchFilter.__init__(self, spec, n_envs)
+        self._init_settings(spec, a_b, lam, h_smooth, eps_d, eps_v, drift, identify, max_exchange, lam_v)
+        N = self.n_envs
+        self._st = np.zeros((N, K.ST_SIZE))
+        self._out = np.zeros((N, 2))
+        self._new_stats()
+        self.reset()
+
+    def _new_stats(self) -> None:
+        N = self.n_envs
+        self._counts = np.zeros((N, 4), dtype=np.int64)  # ticks, intervened, uncertified, fallbacks
+        self._peaks = np.zeros((N, 2))  # peak_torque, peak_command (N m)
+        self._last = np.zeros((N, 4))  # u0, u1, u_ref0, u_ref1
+
+    @property
+    def mass_box(self) -> np.ndarray:
+        """Identified (m1_lo, m1_hi, m2_lo, m2_hi) per env, kg, shape (N, 4) (a copy)."""
+        return self._st[:, K.S_BOX:K.S_BOX + 4].copy()
+
+    def reset(self, mask=None) -> None:
+        K.batch_reset(self._cfg, self._st, self._mask(mask))
+
+    def filter_batch(self, q, dq, u_ref) -> np.ndarray:
+        N = self.n_envs
+        q = check_batch(q, N, 2, "q")
+        dq = check_batch(dq, N, 2, "dq")
+        u_ref = check_batch(u_ref, N, 2, "u_ref")
+        K.arm_batch_tick(self._cfg, self._faces, self._st, self._act, self._rows, self._poly, q, dq, u_ref,
+                         self._out, self.certified, self.intervened, self._counts, self._peaks, self._last)
+        return self._out.copy()
+
+    def pop_stats(self) -> BatchStats:
+        c, p, last = self._counts, self._peaks, self._last
+        st = BatchStats(c[:, 0].copy(), c[:, 1].copy(), c[:, 2].copy(), c[:, 3].copy(), p[:, 0].copy(),
+                        np.maximum(p[:, 0], p[:, 1]), np.where(c[:, :1] > 0, last[:, :2], 0.0),
+                        np.where(c[:, :1] > 0, last[:, 2:], 0.0))
+        self._new_stats()
+        return st
+
+
+def _batch_factory(spec: SafetySpec, n_envs: int, backend: str = "closed-form", **kw):
+    """BATCH_KERNELS["sampled"] entry: the compiled arm batch filter where the scalar default is
+    :class:`SampledArmFilter` with the closed-form backend, else None."""
+    from .sampled import sampled_filter_class
+
+    if backend != "closed-form" or sampled_filter_class(spec) is not SampledArmFilter:
+        return None
+    return SampledArmBatchFilter(spec, n_envs, **kw)
+
+
+if _batch_factory not in BATCH_KERNELS.setdefault("sampled", []):
+    BATCH_KERNELS["sampled"].append(_batch_factory)
