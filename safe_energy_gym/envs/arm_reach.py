@@ -37,7 +37,7 @@ from ..errors import InvalidInputError, InvalidParameterError
 from ..models.arm import TwoLinkArm
 from . import render as R
 from .base import RobotEnv
-from .vector_kernels import arm_acc, arm_run
+from .vector_kernels import arm_acc, arm_run, arm_task
 
 
 def ik(p, length: float = 1.0) -> tuple[float, float]:
@@ -212,30 +212,17 @@ class ArmReachEnv(RobotEnv):
         a = q1 - q2
         return lv * (math.sin(q2) + math.sin(a)), lv * (math.cos(q2) - math.cos(a))
 
-    def _observation(self) -> np.ndarray:
+    def _task_params(self) -> np.ndarray:
+        return np.array([self.model.length, self.VELOCITY_OBS_LIMIT, self.OFFSET_OBS_LIMIT, self.ACTION_COST,
+                         self.SUCCESS_RADIUS])
+
+    def _task(self, action):
         q1, q2 = self._qs
         w1, w2 = self._dqs
-        v, d = self.VELOCITY_OBS_LIMIT, self.OFFSET_OBS_LIMIT
-        x, y = self._end_effector()
         xt, yt = self._target
-        return np.array(
-            [
-                math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2),
-                min(max(w1, -v), v), min(max(w2, -v), v),
-                x, y, min(max(xt - x, -d), d), min(max(yt - y, -d), d),
-            ],
-            dtype=np.float32,
-        )
-
-    def _reward(self, action) -> float:
-        x, y = self._end_effector()
-        xt, yt = self._target
-        a1, a2 = action
-        return -math.hypot(x - xt, y - yt) - self.ACTION_COST * (a1 * a1 + a2 * a2)
-
-    def _is_success(self) -> bool:
-        x, y = self._end_effector()
-        return math.hypot(x - self._target[0], y - self._target[1]) < self.SUCCESS_RADIUS
+        obs = np.empty(10, dtype=np.float32)
+        reward, success = arm_task(q1, q2, w1, w2, xt, yt, action[0], action[1], self._tp, obs)
+        return obs, reward, success
 
     # ---- rendering
     _EXTENT = (-2.2, 2.2, -2.2, 2.2)

@@ -149,7 +149,8 @@ class RobotEnv(gym.Env):
         self._act_shape = (n,)
         self.observation_space = self._make_observation_space()
 
-        self._p = self._physics_params()  # the compiled physics' parameters (.vector_kernels)
+        self._p = self._physics_params()  # the compiled physics' and task's parameters (.vector_kernels)
+        self._tp = self._task_params()
 
         self._filter = None
         self._filter_tick = None
@@ -198,14 +199,22 @@ class RobotEnv(gym.Env):
         """Min over constraints of h at the state (q, dq) (floats)."""
         raise NotImplementedError
 
-    def _observation(self) -> np.ndarray:
+    def _task_params(self) -> np.ndarray:
+        """The float64 parameter array ``tp`` of this robot's compiled task (:mod:`.vector_kernels`)."""
         raise NotImplementedError
+
+    def _task(self, action) -> tuple[np.ndarray, float, bool]:
+        """(observation, reward, is_success) at the current state for the clipped ``action`` (floats)."""
+        raise NotImplementedError
+
+    def _observation(self) -> np.ndarray:
+        return self._task([0.0] * self._n)[0]
 
     def _reward(self, action: list[float]) -> float:
-        raise NotImplementedError
+        return self._task(action)[1]
 
     def _is_success(self) -> bool:
-        raise NotImplementedError
+        return self._task([0.0] * self._n)[2]
 
     def _draw(self, canvas: Canvas) -> None:
         raise NotImplementedError
@@ -313,8 +322,7 @@ class RobotEnv(gym.Env):
         for v in self._qs + self._dqs:
             if not math.isfinite(v):
                 self._raise_non_finite(u_last)
-        obs = self._observation()
-        reward = self._reward(a)
+        obs, reward, success = self._task(a)
         info = {
             "cost": 1.0 if h_min <= 0.0 else 0.0,
             "h_min": float(h_min),
@@ -322,7 +330,7 @@ class RobotEnv(gym.Env):
             "saturated": sat / self.ticks_per_step,
             "u_applied": np.array(u_last, dtype=np.float64),
             "violation_ticks": int(viol),
-            "is_success": bool(self._is_success()),
+            "is_success": bool(success),
         }
         if self.render_mode == "human":
             self.render()

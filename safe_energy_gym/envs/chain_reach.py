@@ -37,7 +37,7 @@ from ..errors import InvalidParameterError
 from ..models.chain import PlanarChain
 from . import render as R
 from .base import RobotEnv, _check_int
-from .vector_kernels import chain_params, chain_run
+from .vector_kernels import chain_params, chain_run, chain_task
 
 
 def default_u_max(n: int) -> tuple[float, ...]:
@@ -201,27 +201,17 @@ class ChainReachEnv(RobotEnv):
         return h_min, viol, sat, tuple(u.tolist())
 
     # ------------------------------------------------------------------ observation, reward
-    def _tip(self) -> tuple[float, float]:
-        p = self.model.task_point(self._qs)
-        return float(p[0]), float(p[1])
+    def _task_params(self) -> np.ndarray:
+        head = [self.VELOCITY_OBS_LIMIT, 2.0 * self.model.reach, self.ACTION_COST,
+                self.SUCCESS_RADIUS * self.model.reach, 0.0]
+        return np.array(head + list(self.model.lengths))
 
-    def _observation(self) -> np.ndarray:
-        v, r = self.VELOCITY_OBS_LIMIT, 2.0 * self.model.reach
-        x, y = self._tip()
+    def _task(self, action):
+        obs = np.empty(3 * self._n + 4, dtype=np.float32)
         xt, yt = self._target
-        q = self._qs
-        obs = [math.cos(a) for a in q] + [math.sin(a) for a in q] + [min(max(w, -v), v) for w in self._dqs]
-        obs += [x, y, min(max(xt - x, -r), r), min(max(yt - y, -r), r)]
-        return np.array(obs, dtype=np.float32)
-
-    def _reward(self, action) -> float:
-        x, y = self._tip()
-        xt, yt = self._target
-        return -math.hypot(x - xt, y - yt) - self.ACTION_COST * sum(a * a for a in action)
-
-    def _is_success(self) -> bool:
-        x, y = self._tip()
-        return math.hypot(x - self._target[0], y - self._target[1]) < self.SUCCESS_RADIUS * self.model.reach
+        reward, success = chain_task(np.array(self._qs), np.array(self._dqs), xt, yt, np.array(action, dtype=float),
+                                     self._tp, obs)
+        return obs, reward, success
 
     # ------------------------------------------------------------------ rendering
     def _extent(self):

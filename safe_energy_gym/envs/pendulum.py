@@ -36,7 +36,7 @@ from ..errors import InvalidParameterError
 from ..models.pendulum import Pendulum
 from . import render as R
 from .base import RobotEnv
-from .vector_kernels import pendulum_run
+from .vector_kernels import pendulum_run, pendulum_task
 
 _TWO_PI = 2.0 * math.pi
 
@@ -156,23 +156,14 @@ class PendulumEnv(RobotEnv):
         self._h_last = h
         return h_min, viol, sat, (u,)
 
-    # ---- observation, reward
-    def _observation(self) -> np.ndarray:
-        th, w, t = self._qs[0], self._dqs[0], self._target
-        v = self.VELOCITY_OBS_LIMIT
-        wc = min(max(w, -v), v)
-        return np.array(
-            [math.cos(th), math.sin(th), wc, math.cos(t), math.sin(t), wrap_angle(th - t)], dtype=np.float32
-        )
+    # ---- observation, reward (compiled, shared with the vector env: .vector_kernels)
+    def _task_params(self) -> np.ndarray:
+        return np.array([self.VELOCITY_OBS_LIMIT, self.VELOCITY_COST, self.ACTION_COST])
 
-    def _reward(self, action) -> float:
-        e = wrap_angle(self._qs[0] - self._target)
-        w = self._dqs[0]
-        a = action[0]
-        return -(e * e) - self.VELOCITY_COST * w * w - self.ACTION_COST * a * a
-
-    def _is_success(self) -> bool:
-        return abs(wrap_angle(self._qs[0] - self._target)) < 0.1 and abs(self._dqs[0]) < 0.5
+    def _task(self, action):
+        obs = np.empty(6, dtype=np.float32)
+        reward, success = pendulum_task(self._qs[0], self._dqs[0], self._target, action[0], self._tp, obs)
+        return obs, reward, success
 
     # ---- rendering
     _EXTENT = (-1.35, 1.35, -1.35, 1.35)

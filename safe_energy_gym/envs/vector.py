@@ -31,7 +31,6 @@ called at every actuator tick for all N envs; the envs that reset get ``filter.r
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -62,8 +61,8 @@ def _as_autoreset_mode(value) -> AutoresetMode:
 
 class RobotVectorEnv(VectorEnv):
     """N envs of one bundled robot, batched (see the module docstring). Subclasses set ``SCALAR_CLS``,
-    ``RUN_BATCH`` (the compiled batch loop of :mod:`.vector_kernels`) and the batched observation,
-    reward and success functions.
+    ``RUN_BATCH`` and ``TASK_BATCH`` (the compiled batch loops of :mod:`.vector_kernels` over the scalar
+    env's own per-env physics and task functions).
 
     Args:
         num_envs: N >= 1.
@@ -79,6 +78,7 @@ class RobotVectorEnv(VectorEnv):
 
     SCALAR_CLS: type[RobotEnv] = RobotEnv
     RUN_BATCH = None
+    TASK_BATCH = None
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
 
@@ -112,6 +112,7 @@ class RobotVectorEnv(VectorEnv):
         n = self._n = int(self.model.n)
         k = int(self.model.n_masses)
         self._p = env0._p
+        self._tp = env0._tp
         self._q = np.zeros((N, n))
         self._dq = np.zeros((N, n))
         self._masses = np.ones((N, k))
@@ -128,16 +129,6 @@ class RobotVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ subclass interface
     def _target_dim(self) -> int:
         return 2
-
-    def _observations(self, idx: np.ndarray) -> np.ndarray:
-        """Observations of the envs ``idx`` (float32, (len(idx), obs_dim)), as the scalar env's."""
-        raise NotImplementedError
-
-    def _rewards(self, idx: np.ndarray, a: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def _successes(self, idx: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
 
     # ------------------------------------------------------------------ public API
     @property
@@ -251,11 +242,11 @@ class RobotVectorEnv(VectorEnv):
         truncated = np.zeros(N, dtype=bool)
         if idx.size:
             self._steps[idx] += 1
-            self._obs[idx] = self._observations(idx)
-            rewards[idx] = self._rewards(idx, a[idx])
+            success = np.zeros(N, dtype=bool)
+            type(self).TASK_BATCH(self._q, self._dq, self._targets, a, idx, self._tp, self._obs, rewards, success)
             if self.max_episode_steps is not None:
                 truncated[idx] = self._steps[idx] >= self.max_episode_steps
-            step_info = self._step_info(idx, h_min, viol, sat)
+            step_info = self._step_info(idx, h_min, viol, sat, success)
         done = terminated | truncated
         if mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(N, None, dtype=object)
@@ -372,7 +363,7 @@ class RobotVectorEnv(VectorEnv):
                 "expected a finite state. Lower u_max, raise physics_substeps or tick_hz, or check the torque filter."
             )
 
-    def _step_info(self, idx, h_min, viol, sat) -> dict[str, np.ndarray]:
+    def _step_info(self, idx, h_min, viol, sat, success) -> dict[str, np.ndarray]:
         """The scalar env's step info keys for the envs ``idx``, as arrays over idx."""
         hm = h_min[idx]
         return {
@@ -382,7 +373,7 @@ class RobotVectorEnv(VectorEnv):
             "saturated": sat[idx] / self.ticks_per_step,
             "u_applied": self._u_last[idx].copy(),
             "violation_ticks": viol[idx].astype(np.int64),
-            "is_success": self._successes(idx),
+            "is_success": success[idx],
         }
 
     def _put_infos(self, infos: dict, step_info: dict, idx: np.ndarray, which: np.ndarray) -> None:
@@ -406,96 +397,31 @@ class RobotVectorEnv(VectorEnv):
 # ---------------------------------------------------------------------------------------------------- robots
 
 
-def _wrap(x: np.ndarray) -> np.ndarray:
-    """x wrapped into [-pi, pi) (rad), elementwise (as :func:`.pendulum.wrap_angle`)."""
-    return (x + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class PendulumVectorEnv(RobotVectorEnv):
     """N :class:`~.pendulum.PendulumEnv` (``safe_energy_gym/Pendulum-v0``), batched."""
 
     SCALAR_CLS = PendulumEnv
     RUN_BATCH = staticmethod(K.pendulum_run_batch)
+    TASK_BATCH = staticmethod(K.pendulum_task_batch)
 
     def _target_dim(self) -> int:
         return 1
 
-    def _observations(self, idx):
-        th, w, t = self._q[idx, 0], self._dq[idx, 0], self._targets[idx, 0]
-        v = PendulumEnv.VELOCITY_OBS_LIMIT
-        return np.stack([np.cos(th), np.sin(th), np.clip(w, -v, v), np.cos(t), np.sin(t), _wrap(th - t)],
-                        axis=1).astype(np.float32)
 
-    def _rewards(self, idx, a):
-        e = _wrap(self._q[idx, 0] - self._targets[idx, 0])
-        w = self._dq[idx, 0]
-        return -(e * e) - PendulumEnv.VELOCITY_COST * w * w - PendulumEnv.ACTION_COST * a[:, 0] * a[:, 0]
-
-    def _successes(self, idx):
-        return (np.abs(_wrap(self._q[idx, 0] - self._targets[idx, 0])) < 0.1) & (np.abs(self._dq[idx, 0]) < 0.5)
-
-
-class _ReachVectorEnv(RobotVectorEnv):
-    """Shared reward and success of the reaching tasks (arm, chain): the tip ``_tips(idx)`` to the target."""
-
-    SUCCESS_SCALE = 1.0
-
-    def _tips(self, idx) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
-
-    def _distance(self, idx):
-        x, y = self._tips(idx)
-        return np.hypot(x - self._targets[idx, 0], y - self._targets[idx, 1])
-
-    def _rewards(self, idx, a):
-        return -self._distance(idx) - self.SCALAR_CLS.ACTION_COST * np.sum(a * a, axis=1)
-
-    def _successes(self, idx):
-        return self._distance(idx) < self.SCALAR_CLS.SUCCESS_RADIUS * self.SUCCESS_SCALE
-
-
-class ArmReachVectorEnv(_ReachVectorEnv):
+class ArmReachVectorEnv(RobotVectorEnv):
     """N :class:`~.arm_reach.ArmReachEnv` (``safe_energy_gym/ArmReach-v0``), batched."""
 
     SCALAR_CLS = ArmReachEnv
     RUN_BATCH = staticmethod(K.arm_run_batch)
-
-    def _tips(self, idx):
-        q1, q2 = self._q[idx, 0], self._q[idx, 1]
-        lv = self.model.length
-        a = q1 - q2
-        return lv * (np.sin(q2) + np.sin(a)), lv * (np.cos(q2) - np.cos(a))
-
-    def _observations(self, idx):
-        q1, q2 = self._q[idx, 0], self._q[idx, 1]
-        v, d = ArmReachEnv.VELOCITY_OBS_LIMIT, ArmReachEnv.OFFSET_OBS_LIMIT
-        x, y = self._tips(idx)
-        w = np.clip(self._dq[idx], -v, v)
-        off = np.clip(self._targets[idx] - np.stack([x, y], axis=1), -d, d)
-        return np.column_stack([np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2), w, x, y, off]).astype(np.float32)
+    TASK_BATCH = staticmethod(K.arm_task_batch)
 
 
-class ChainReachVectorEnv(_ReachVectorEnv):
+class ChainReachVectorEnv(RobotVectorEnv):
     """N :class:`~.chain_reach.ChainReachEnv` (``safe_energy_gym/ChainReach-v0``), batched."""
 
     SCALAR_CLS = ChainReachEnv
     RUN_BATCH = staticmethod(K.chain_run_batch)
-
-    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
-        super().__init__(num_envs, **kwargs)
-        self.SUCCESS_SCALE = self.model.reach
-        self._lengths = np.asarray(self.model.lengths)
-
-    def _tips(self, idx):
-        phi = np.cumsum(self._q[idx], axis=1)
-        return np.cos(phi) @ self._lengths, np.sin(phi) @ self._lengths
-
-    def _observations(self, idx):
-        v, r = RobotEnv.VELOCITY_OBS_LIMIT, 2.0 * self.model.reach
-        q = self._q[idx]
-        x, y = self._tips(idx)
-        off = np.clip(self._targets[idx] - np.stack([x, y], axis=1), -r, r)
-        return np.column_stack([np.cos(q), np.sin(q), np.clip(self._dq[idx], -v, v), x, y, off]).astype(np.float32)
+    TASK_BATCH = staticmethod(K.chain_task_batch)
 
 
 __all__ = ["ArmReachVectorEnv", "ChainReachVectorEnv", "PendulumVectorEnv", "RobotVectorEnv"]

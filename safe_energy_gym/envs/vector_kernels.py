@@ -1,4 +1,4 @@
-"""The simulator's physics, compiled: one implementation for the scalar envs and the native vector envs.
+"""The simulator's physics and the tasks, compiled: one implementation for the scalar and the vector envs.
 
 Each robot has one per-env function ``<robot>_run`` that holds a torque for ``n_ticks`` actuator ticks
 (zero-order hold), clips it to the actuator box, integrates the true dynamics with ``ns`` RK4 substeps per
@@ -8,7 +8,10 @@ function over N envs. Both are njit-compiled (:mod:`safe_energy_gym.cbf._jit`; p
 ``SAFE_ENERGY_GYM_JIT=0``), so scalar and vector trajectories are equal to rounding (bit for bit, since
 both run the same compiled code).
 
-Parameters travel as one float64 array ``p`` per robot (layouts below, built by each env's
+Likewise ``<robot>_task`` computes one env's observation, reward and success (the task of each env's
+module docstring) and ``<robot>_task_batch`` loops it over envs.
+
+Parameters travel as one float64 array ``p`` per robot (``tp`` for the task) (layouts below, built by each env's
 ``_physics_params``). Units: rad, rad/s, N m, kg, s, m.
 
 Dynamics: the pendulum's (59) (:class:`~safe_energy_gym.models.pendulum.Pendulum`), the paper arm's point
@@ -228,12 +231,13 @@ def chain_params(model, tick_dt, substeps, position, v_max, box_lo, box_hi, u_ma
 
 
 @njit
-def chain_acc(q, dq, u, m, p, out, D, b, tmp):
+def chain_acc(q, dq, u, m, p, out, D, W):
     """qdd = D(q, m)^-1 (u - b(q, qd, m)) of the planar chain (models/chain.py), by Cholesky; writes
-    ``out`` (n,). D (n, n), b, tmp (n,) are work arrays."""
+    ``out`` (n,). D (n, n) and W (7, n) are work arrays."""
     n = q.shape[0]
     H = CHAIN_HEAD
     g = p[1]
+    b, tmp, c, s, om2, colx, coly = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
     for j in range(n):
         b[j] = p[H + 4 * n + j] * dq[j]  # damping
         for i in range(n):
@@ -241,18 +245,13 @@ def chain_acc(q, dq, u, m, p, out, D, b, tmp):
         D[j, j] = p[H + 3 * n + j]  # armature
     phi = 0.0
     om = 0.0
-    # cumulative angles, their cos/sin and the squared rates, in tmp-free scalars per link
-    c = np.empty(n)
-    s = np.empty(n)
-    om2 = np.empty(n)
+    # cumulative angles: their cos, sin and squared rates
     for k in range(n):
         phi = phi + q[k] if k else q[0]
         om = om + dq[k] if k else dq[0]
         c[k] = math.cos(phi)
         s[k] = math.sin(phi)
         om2[k] = om * om
-    colx = np.empty(n)
-    coly = np.empty(n)
     for k in range(n):
         ak = p[H + n + k]
         Ik = p[H + 2 * n + k]
@@ -312,13 +311,7 @@ def chain_h(q, dq, p) -> float:
         if v < h:
             h = v
     if p[4] != 0.0:
-        phi = 0.0
-        x = 0.0
-        y = 0.0
-        for k in range(n):
-            phi = phi + q[k] if k else q[0]
-            x += p[H + k] * math.cos(phi)
-            y += p[H + k] * math.sin(phi)
+        x, y = chain_tip(q, p[H:H + n])
         v = (p[8] - x) * (x - p[6])
         if v < h:
             h = v
@@ -348,8 +341,7 @@ def chain_run(q, dq, m, u, p, n_ticks, u_out):
         u_out[j] = v
         clipped = clipped or cj
     D = np.empty((n, n))
-    b = np.empty(n)
-    tmp = np.empty(n)
+    W = np.empty((7, n))
     a1 = np.empty(n)
     a2 = np.empty(n)
     a3 = np.empty(n)
@@ -366,19 +358,19 @@ def chain_run(q, dq, m, u, p, n_ticks, u_out):
         if clipped:
             sat += 1
         for _ in range(ns):
-            chain_acc(q, dq, u_out, m, p, a1, D, b, tmp)
+            chain_acc(q, dq, u_out, m, p, a1, D, W)
             for j in range(n):
                 v2[j] = dq[j] + 0.5 * dt * a1[j]
                 qs[j] = q[j] + 0.5 * dt * dq[j]
-            chain_acc(qs, v2, u_out, m, p, a2, D, b, tmp)
+            chain_acc(qs, v2, u_out, m, p, a2, D, W)
             for j in range(n):
                 v3[j] = dq[j] + 0.5 * dt * a2[j]
                 qs[j] = q[j] + 0.5 * dt * v2[j]
-            chain_acc(qs, v3, u_out, m, p, a3, D, b, tmp)
+            chain_acc(qs, v3, u_out, m, p, a3, D, W)
             for j in range(n):
                 v4[j] = dq[j] + dt * a3[j]
                 qs[j] = q[j] + dt * v3[j]
-            chain_acc(qs, v4, u_out, m, p, a4, D, b, tmp)
+            chain_acc(qs, v4, u_out, m, p, a4, D, W)
             for j in range(n):
                 q[j] = q[j] + dt / 6.0 * (dq[j] + 2.0 * (v2[j] + v3[j]) + v4[j])
                 dq[j] = dq[j] + dt / 6.0 * (a1[j] + 2.0 * (a2[j] + a3[j]) + a4[j])
@@ -404,7 +396,125 @@ def chain_run_batch(q, dq, m, u, p, n_ticks, active, u_out, sat, viol, h_min, h_
         h_last[i] = h
 
 
+# ---------------------------------------------------------------------------------------------------- tasks
+_TWO_PI = 2.0 * math.pi
+
+
+@njit
+def wrap_angle(x: float) -> float:
+    """x wrapped into [-pi, pi) (rad)."""
+    return (x + math.pi) % _TWO_PI - math.pi
+
+
+@njit
+def _clip(x: float, lim: float) -> float:
+    return min(max(x, -lim), lim)
+
+
+#: tp = [velocity obs limit, velocity cost, action cost]
+@njit
+def pendulum_task(th, w, t, a0, tp, out):
+    """Pendulum-v0: writes the observation [cos th, sin th, th_dot (clipped), cos t, sin t, wrap(th - t)]
+    into ``out`` (6,) float32; returns (reward, success) for the (clipped) action a0."""
+    out[0] = math.cos(th)
+    out[1] = math.sin(th)
+    out[2] = _clip(w, tp[0])
+    out[3] = math.cos(t)
+    out[4] = math.sin(t)
+    e = wrap_angle(th - t)
+    out[5] = e
+    reward = -(e * e) - tp[1] * w * w - tp[2] * a0 * a0
+    return reward, abs(e) < 0.1 and abs(w) < 0.5
+
+
+@njit
+def pendulum_task_batch(q, dq, targets, a, idx, tp, obs, rew, succ):
+    """:func:`pendulum_task` for the envs ``idx``: rows of obs (N, 6), rew (N,), succ (N,) written."""
+    for i in idx:
+        r, ok = pendulum_task(q[i, 0], dq[i, 0], targets[i, 0], a[i, 0], tp, obs[i])
+        rew[i] = r
+        succ[i] = ok
+
+
+#: tp = [l, velocity obs limit, offset obs limit, action cost, success radius]
+@njit
+def arm_task(q1, q2, w1, w2, xt, yt, a1, a2, tp, out):
+    """ArmReach-v0: writes [cos q1, sin q1, cos q2, sin q2, q1_dot, q2_dot, x_e, y_e, x_t - x_e, y_t - y_e]
+    (clipped) into ``out`` (10,) float32; returns (reward, success)."""
+    lv = tp[0]
+    a = q1 - q2
+    x = lv * (math.sin(q2) + math.sin(a))
+    y = lv * (math.cos(q2) - math.cos(a))
+    out[0] = math.cos(q1)
+    out[1] = math.sin(q1)
+    out[2] = math.cos(q2)
+    out[3] = math.sin(q2)
+    out[4] = _clip(w1, tp[1])
+    out[5] = _clip(w2, tp[1])
+    out[6] = x
+    out[7] = y
+    out[8] = _clip(xt - x, tp[2])
+    out[9] = _clip(yt - y, tp[2])
+    dist = math.hypot(x - xt, y - yt)
+    return -dist - tp[3] * (a1 * a1 + a2 * a2), dist < tp[4]
+
+
+@njit
+def arm_task_batch(q, dq, targets, a, idx, tp, obs, rew, succ):
+    """:func:`arm_task` for the envs ``idx`` (shapes as :func:`pendulum_task_batch`)."""
+    for i in idx:
+        r, ok = arm_task(q[i, 0], q[i, 1], dq[i, 0], dq[i, 1], targets[i, 0], targets[i, 1], a[i, 0], a[i, 1],
+                         tp, obs[i])
+        rew[i] = r
+        succ[i] = ok
+
+
+#: tp = [velocity obs limit, offset obs limit, action cost, success radius, unused, lengths (n)]
+@njit
+def chain_tip(q, lengths) -> tuple[float, float]:
+    """Tip (x, y) of the planar chain (m): sum_k l_k (cos phi_k, sin phi_k), phi_k = q_0 + ... + q_k."""
+    phi = 0.0
+    x = 0.0
+    y = 0.0
+    for k in range(q.shape[0]):
+        phi = phi + q[k] if k else q[0]
+        x += lengths[k] * math.cos(phi)
+        y += lengths[k] * math.sin(phi)
+    return x, y
+
+
+@njit
+def chain_task(q, dq, xt, yt, a, tp, out):
+    """ChainReach-v0: writes [cos q, sin q, q_dot (clipped), tip x, y, target - tip (clipped)] into ``out``
+    (3n + 4,) float32; returns (reward, success)."""
+    n = q.shape[0]
+    x, y = chain_tip(q, tp[5:5 + n])
+    for k in range(n):
+        out[k] = math.cos(q[k])
+        out[n + k] = math.sin(q[k])
+        out[2 * n + k] = _clip(dq[k], tp[0])
+    out[3 * n] = x
+    out[3 * n + 1] = y
+    out[3 * n + 2] = _clip(xt - x, tp[1])
+    out[3 * n + 3] = _clip(yt - y, tp[1])
+    dist = math.hypot(x - xt, y - yt)
+    cost = 0.0
+    for k in range(n):
+        cost += a[k] * a[k]
+    return -dist - tp[2] * cost, dist < tp[3]
+
+
+@njit
+def chain_task_batch(q, dq, targets, a, idx, tp, obs, rew, succ):
+    """:func:`chain_task` for the envs ``idx`` (shapes as :func:`pendulum_task_batch`)."""
+    for i in idx:
+        r, ok = chain_task(q[i], dq[i], targets[i, 0], targets[i, 1], a[i], tp, obs[i])
+        rew[i] = r
+        succ[i] = ok
+
+
 __all__ = [
     "arm_acc", "arm_h", "arm_run", "arm_run_batch", "chain_acc", "chain_h", "chain_params", "chain_run",
-    "chain_run_batch", "clip_torque", "pendulum_h", "pendulum_run", "pendulum_run_batch",
+    "chain_run_batch", "chain_task", "chain_task_batch", "chain_tip", "clip_torque", "pendulum_h", "pendulum_run",
+    "pendulum_run_batch", "pendulum_task", "pendulum_task_batch", "arm_task", "arm_task_batch", "wrap_angle",
 ]
