@@ -83,22 +83,28 @@ def split_vector_infos(infos: dict[str, Any], num_envs: int) -> list[dict[str, A
     adapter reads them itself).
     """
     out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+    everyone = range(num_envs)
     for key, value in infos.items():
         if key.startswith("_") or key in ("final_obs", "final_info"):
             continue
         mask = infos.get(f"_{key}")
-        envs = range(num_envs) if mask is None else np.flatnonzero(np.asarray(mask))
+        if mask is None or (mask := np.asarray(mask)).all():
+            envs: Any = everyone
+        else:
+            envs = np.flatnonzero(mask).tolist()
         if isinstance(value, dict):
             rows = split_vector_infos(value, num_envs)
             for i in envs:
                 out[i][key] = rows[i]
         elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == num_envs:
+            # 1-D: Python scalars (tolist converts in one call); n-D: env i's row of a copy
+            vals = value.tolist() if value.ndim == 1 else list(value.copy())
             for i in envs:
-                row = value[i]
-                out[i][key] = row.copy() if isinstance(row, np.ndarray) else _to_python(row)
+                out[i][key] = vals[i]
         else:
+            shared = _to_python(value)
             for i in envs:
-                out[i][key] = _to_python(value)
+                out[i][key] = shared
     return out
 
 

@@ -1,59 +1,89 @@
-"""``bench train``: PPO env steps per second with the energy filter and without it (same env, same run).
+"""``bench train``: PPO env steps per second with the sampled filter and without it (same env, same run).
 
-Two PPO models (the pendulum recipe, position constraint) first learn one untimed rollout each (warm-up),
-then in alternating chunks (the order flips every chunk), so machine noise hits both alike: 2 chunks of
-1024 steps each with ``quick`` (2048 steps), else 4 chunks of 5120 (20480 steps each).
-Records ``train/Pendulum-v0/steps_per_s_filtered``, ``..._unfiltered``, ``..._ratio`` (filtered /
-unfiltered, target >= 0.9) and the violations each run had (steps with cost > 0).
+Without ``n_envs`` (the default): two PPO models (the pendulum recipe, position constraint, 4 DummyVecEnv
+envs) first learn one untimed rollout each (warm-up: compiles, allocates), then in alternating chunks (the
+order flips every chunk), so machine noise hits both alike: 2 chunks of 1024 steps each with ``quick``
+(2048 steps), else 4 chunks of 5120 (20480 steps each). Records ``train/Pendulum-v0/steps_per_s_filtered``,
+``..._unfiltered``, ``..._ratio`` (filtered / unfiltered, target >= 0.9) and the violations each run had
+(steps with cost > 0).
+
+With ``n_envs=[8, ...]`` (``bench train --n-envs 8``): for each count N and each of the pendulum and the arm
+(position constraint, their recipes), four PPO models learn side by side the same way: {native vector env
+(``gym.make_vec(..., vectorization_mode="vector_entry_point")`` through
+:class:`~safe_energy_gym.agents.vec_env.GymnasiumVecEnv`), SB3 DummyVecEnv of scalar envs} x {sampled filter,
+no filter}. Each chunk is whole rollouts (``quick``: rollouts of 64 steps per env, 2 chunks of one rollout;
+else the recipe's ``n_steps``, 3 chunks of >= 8192 steps). Records, under ``train/<Env>/n<N>/``:
+``<vec>/steps_per_s_filtered`` / ``..._unfiltered`` (vec: native, dummy), ``<vec>/violations_filtered`` /
+``..._unfiltered``, and the ratios ``native_filtered_over_dummy_unfiltered`` (the issue's target: >= 1.0),
+``native_filtered_over_native_unfiltered``, ``dummy_filtered_over_dummy_unfiltered``,
+``native_over_dummy_filtered`` (and each in process CPU time, ``..._cpu``). A cell whose vector env cannot
+be built (e.g. an id without a native vector env) is left out with a warning.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
+import warnings
+
+#: bench name and recipe key of each env of the ``n_envs`` part
+ENVS = {"Pendulum-v0": "pendulum", "ArmReach-v0": "arm"}
+VECS = ("native", "dummy")
+SAFETIES = {"filtered": "sampled", "unfiltered": "none"}
 
 
-def _learner(safety: str, n_envs: int, seed: int):
+def _learner(safety: str, n_envs: int, seed: int, env: str = "pendulum", vec: str = "dummy",
+             n_steps: int | None = None):
+    """(config, env, model, tally, callbacks) of one PPO learner (``n_steps``: override the recipe's rollout)."""
     from ..agents.callbacks import SafetyTally, make_callbacks
     from ..agents.config import make_config
     from ..agents.train import build_ppo, make_vec_env, normalize
 
-    cfg = make_config("pendulum", constraint="position", safety=safety, n_envs=n_envs, seed=seed,
-                      checkpoint_every=0)
-    env = normalize(make_vec_env(cfg), cfg)
-    model = build_ppo(cfg, env)
+    cfg = make_config(env, constraint="position", safety=safety, n_envs=n_envs, seed=seed, checkpoint_every=0)
+    if n_steps is not None:
+        p = cfg.ppo
+        cfg = cfg.replace(ppo=dataclasses.replace(p, n_steps=n_steps, batch_size=min(p.batch_size, n_steps * n_envs)))
+    venv = make_vec_env(cfg, vec=vec)
+    env_ = normalize(venv, cfg)
+    model = build_ppo(cfg, env_)
     tally = SafetyTally()
     callbacks = make_callbacks(tally)
-    return cfg, env, model, tally, callbacks
+    return cfg, env_, model, tally, callbacks
 
 
-def run(quick: bool = False, n_envs=None) -> list[dict]:
-    if n_envs is not None:  # being built (issue 13)
-        from ..errors import InvalidParameterError
-
-        raise InvalidParameterError("--n-envs: not available yet for this benchmark part.")
-    """Records of PPO training throughput with and without the energy filter (see the module docstring)."""
-    from ..agents.deps import import_sb3
-
-    import_sb3(threads=1)
-    chunks, chunk = (2, 1024) if quick else (4, 5120)
-    learners = {s: _learner(s, n_envs=4, seed=0) for s in ("energy", "none")}
-    for _, _, model, _, callbacks in learners.values():  # warm-up: one rollout + update, not timed
+def _time_alternating(learners: dict, chunks: int, chunk: int) -> tuple[dict, dict, dict]:
+    """Warm up each learner (one untimed rollout + update), then ``chunks`` chunks of ``chunk`` steps each,
+    in an order that reverses every chunk; returns (wall s, process CPU s, steps) per learner key."""
+    for _, _, model, _, callbacks in learners.values():
         model.learn(total_timesteps=1, callback=callbacks, progress_bar=False)
     wall = dict.fromkeys(learners, 0.0)
     cpu = dict.fromkeys(learners, 0.0)
     steps = dict.fromkeys(learners, 0)
     order = list(learners)
     for c in range(chunks):
-        for s in order if c % 2 == 0 else order[::-1]:
-            _, _, model, _, callbacks = learners[s]
+        for key in order if c % 2 == 0 else order[::-1]:
+            _, _, model, _, callbacks = learners[key]
             start = model.num_timesteps
             t0, c0 = time.perf_counter(), time.process_time()
             model.learn(total_timesteps=chunk, callback=callbacks, reset_num_timesteps=False, progress_bar=False)
-            wall[s] += time.perf_counter() - t0
-            cpu[s] += time.process_time() - c0
-            steps[s] += model.num_timesteps - start
+            wall[key] += time.perf_counter() - t0
+            cpu[key] += time.process_time() - c0
+            steps[key] += model.num_timesteps - start
     for _, env, _, _, _ in learners.values():
         env.close()
+    return wall, cpu, steps
+
+
+def run(quick: bool = False, n_envs=None) -> list[dict]:
+    """Records of PPO training throughput with and without the sampled filter (see the module docstring)."""
+    from ..agents.deps import import_sb3
+
+    import_sb3(threads=1)
+    if n_envs is not None:
+        return [r for n in n_envs for name, env in ENVS.items() for r in _run_vec(quick, int(n), name, env)]
+    chunks, chunk = (2, 1024) if quick else (4, 5120)
+    learners = {s: _learner(s, n_envs=4, seed=0) for s in ("energy", "none")}
+    wall, cpu, steps = _time_alternating(learners, chunks, chunk)
     cfg = learners["energy"][0]
     p = cfg.ppo
     ctx = (f"Pendulum-v0 position, SB3 PPO MlpPolicy {list(p.net_arch)}, {cfg.n_envs} DummyVecEnv envs, "
@@ -76,3 +106,55 @@ def run(quick: bool = False, n_envs=None) -> list[dict]:
         {"name": f"{name}/violations_unfiltered", "value": learners["none"][3].violations, "unit": "steps",
          "context": ctx + f"; steps with cost > 0 in {steps['none']} training steps"},
     ]
+
+
+def _run_vec(quick: bool, n: int, name: str, env: str) -> list[dict]:
+    """The four learners {native, dummy} x {filtered, unfiltered} of ``env`` at ``n`` envs (module docstring)."""
+    from ..agents.recipes import get_recipe
+
+    if n < 1:
+        from ..errors import InvalidParameterError
+
+        raise InvalidParameterError(f"--n-envs: got {n}; expected positive env counts, e.g. 8.")
+    n_steps = 64 if quick else get_recipe(env).ppo.n_steps
+    rollout = n_steps * n
+    chunks, chunk = (2, rollout) if quick else (3, rollout * max(1, -(-8192 // rollout)))
+    learners = {}
+    for vec in VECS:
+        for label, safety in SAFETIES.items():
+            try:
+                learners[(vec, label)] = _learner(safety, n_envs=n, seed=0, env=env, vec=vec, n_steps=n_steps)
+            except Exception as exc:  # e.g. no native vector env for this id: leave the cell out, say why
+                warnings.warn(f"bench train: {name} n_envs={n} {vec} {label} left out: {exc}", stacklevel=2)
+    if not learners:
+        return []
+    wall, cpu, steps = _time_alternating(learners, chunks, chunk)
+    cfg = next(iter(learners.values()))[0]
+    p = cfg.ppo
+    ctx = (f"{name} position, SB3 PPO MlpPolicy {list(p.net_arch)}, {n} envs, n_steps {p.n_steps}, batch "
+           f"{p.batch_size}, {p.n_epochs} epochs, 1 torch thread, VecNormalize; warm-up rollout, then {chunks} "
+           f"alternating chunks of {chunk} steps per learner; native = gym.make_vec(vector_entry_point) through "
+           "GymnasiumVecEnv, dummy = SB3 DummyVecEnv of scalar envs; filtered = the sampled filter (closed-form) "
+           "at every actuator tick")
+    base = f"train/{name}/n{n}"
+    sps = {k: steps[k] / wall[k] for k in learners}
+    cps = {k: steps[k] / cpu[k] for k in learners}
+    recs = []
+    for (vec, label), (_, _, _, tally, _) in learners.items():
+        recs.append({"name": f"{base}/{vec}/steps_per_s_{label}", "value": sps[(vec, label)], "unit": "steps/s",
+                     "context": ctx})
+        recs.append({"name": f"{base}/{vec}/violations_{label}", "value": tally.violations, "unit": "steps",
+                     "context": ctx + f"; steps with cost > 0 in {steps[(vec, label)]} timed training steps "
+                                      "(and the warm-up)"})
+    ratios = {"native_filtered_over_dummy_unfiltered": (("native", "filtered"), ("dummy", "unfiltered"),
+                                                        "target >= 1.0"),
+              "native_filtered_over_native_unfiltered": (("native", "filtered"), ("native", "unfiltered"), ""),
+              "dummy_filtered_over_dummy_unfiltered": (("dummy", "filtered"), ("dummy", "unfiltered"), ""),
+              "native_over_dummy_filtered": (("native", "filtered"), ("dummy", "filtered"), "")}
+    for rname, (a, b, note) in ratios.items():
+        if a in learners and b in learners:
+            what = f"; {'/'.join(a)} steps/s over {'/'.join(b)}" + (f", {note}" if note else "")
+            recs.append({"name": f"{base}/{rname}", "value": sps[a] / sps[b], "unit": "x", "context": ctx + what})
+            recs.append({"name": f"{base}/{rname}_cpu", "value": cps[a] / cps[b], "unit": "x",
+                         "context": ctx + what + "; in process CPU time (less sensitive to other load)"})
+    return recs

@@ -150,3 +150,20 @@ def test_train_n_envs_4_uses_the_native_vector_env_by_default(cli, tmp_path, saf
     else:
         assert summary["violations_total"] > 0
         assert 0 < sum(float(r[0]["episode_cost"]) for r in rows.values()) <= summary["violations_total"]
+
+
+def test_bench_train_n_envs_times_native_and_dummy_and_the_filtered_runs_never_violate(capsys):
+    from safe_energy_gym.agents.vec_env import has_vector_entry_point
+    from safe_energy_gym.bench.train import run
+
+    safe_energy_gym.register_envs()
+    recs = {r["name"]: r["value"] for r in run(quick=True, n_envs=[2])}
+    for env in ("Pendulum-v0", "ArmReach-v0"):
+        base = f"train/{env}/n2"
+        assert recs[f"{base}/dummy/steps_per_s_filtered"] > 0 and recs[f"{base}/dummy/steps_per_s_unfiltered"] > 0
+        assert recs[f"{base}/dummy_filtered_over_dummy_unfiltered"] > 0
+        assert recs[f"{base}/dummy/violations_filtered"] == 0 and recs[f"{base}/dummy/violations_unfiltered"] > 0
+        assert recs[f"{base}/native/violations_unfiltered"] > 0  # the unfiltered native env does violate
+        if has_vector_entry_point(safe_id(f"safe_energy_gym/{env}")):
+            assert recs[f"{base}/native/violations_filtered"] == 0
+            assert recs[f"{base}/native_filtered_over_dummy_unfiltered"] > 0

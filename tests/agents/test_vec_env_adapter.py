@@ -104,7 +104,7 @@ def test_unfiltered_episode_cost_counts_the_violating_steps():
     costs = np.zeros(2)
     ends = []
     for _ in range(45):
-        _, _, dones, infos = ours.step(np.ones((2, 1), dtype=np.float32))
+        _, _, _, infos = ours.step(np.ones((2, 1), dtype=np.float32))
         costs += [info["cost"] for info in infos]
         ends += [info["episode"] for info in infos if "episode" in info]
     ours.close()
@@ -146,7 +146,7 @@ def test_adapter_meets_the_vec_env_contract_and_takes_vec_normalize():
         assert raw[0].dtype == ours.observation_space.dtype and raw[1].dtype == np.float32
         assert raw[2].dtype == np.bool_ and len(raw[3]) == N and all(isinstance(i, dict) for i in raw[3])
         assert all(ours.observation_space.contains(o) for o in raw[0])
-        obs, rew, dones, infos = env.step(np.zeros((N, 1), dtype=np.float32))
+        obs, rew, dones, _ = env.step(np.zeros((N, 1), dtype=np.float32))
         assert obs.shape == (N, *ours.observation_space.shape) and rew.shape == (N,) and dones.shape == (N,)
     assert ours.get_attr("render_mode") == [None] * N
     assert ours.env_method("get_wrapper_attr", "episode_cost", indices=[1]) == [ours.get_attr("episode_cost")[1]]
