@@ -58,7 +58,7 @@ from ..braking import max_face_acceleration
 from ..constraints import JointLimits, JointVelocityLimits, PositionLimits, VelocityLimit
 from ..spec import SafetySpec
 from .bernstein import ROW_SLACK, BernsteinGrid, ScalePartition, face_coefficients, max_value
-from .margins import estimated_enclosure, tick_margins, tick_margins_estimated
+from .margins import capped_tick_margins, estimated_enclosure, tick_margins, tick_margins_estimated
 from .qpn import project_polyhedron
 
 POS, VEL = 0, 1
@@ -87,6 +87,12 @@ class GeneralSampledFilter(SafetyFilter):
     """
 
     formulation = "sampled"
+    #: acceleration caps of the rigorous margins (M4): rounds, growth over the seed's own |qdd_j| bound, the
+    #: floor (share of the sub-box's largest seed bound) added to every cap, and the shrink factor per round
+    cap_rounds = 6
+    cap_growth = 2.0
+    cap_floor = 0.05
+    cap_shrink = 4.0
 
     def __init__(self, spec: SafetySpec, backend: str = "closed-form", a_b: float | None = None,
                  kappa: float = 0.8, lam: float = 0.05, h_smooth: float = 0.02, eps_d: float = 1e-4,
@@ -322,24 +328,25 @@ class GeneralSampledFilter(SafetyFilter):
     def _fine_splits(self) -> int:
         return 2 * self.splits if self.p <= 2 else self.splits + 1
 
-    def _margins(self, qa, dqa, terms, part):
+    def _margins(self, qa, dqa, terms, part, estimated: bool = False):
         D0, Ds = terms[0], terms[1]
-        if self.margins == "estimated":
+        if estimated or self.margins == "estimated":
             return tick_margins_estimated(terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm)
         return tick_margins(qa, dqa, terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm, self.dt, self._enclose)
 
-    def _threshold(self, marg, c_norm: float, c0: float, k, speed: float, a_star: float):
+    def _threshold(self, marg, c_norm: float, c0: float, k, speed: float, a_star: float, estimated: bool = False):
         """Per sub-box threshold thr_B on max_s L(u, s; x0) so that L stays <= A* over the tick.
 
-        ``margins="rigorous"``: thr_B = A* - e_B with e_B of (M3) (:mod:`.margins`).
+        ``margins="rigorous"``: thr_B = A* - e_B with e_B of (M3) (whole torque box) or (M5) (torques whose
+        rows cap |qdd(x0)|_2 per sub-box, ``marg.cap``) (:mod:`.margins`).
         ``margins="estimated"``: the change of L over the tick is *assumed* to be at most
         kappa_B |L(x0)| + e0_B, with kappa_B = kd dtheta_B, dtheta_B = |qd| dt + abar_B dt^2 / 2 (the angle, rad,
         moved in the tick) and e0_B = kappa_B (|c0| + |c| g_B), g_B = max over the sub-box's vertices of
         |b(x0, s)| / lambda_min(D(x0, s)); then L(x0) <= (A* - e0_B) / (1 + kappa_B) (A* >= e0_B) or
         (A* - e0_B) / (1 - kappa_B) (otherwise) suffices (kappa_B < 1). Relative to L at the same scales, so
-        light and heavy corners of a sub-box are not mixed up. Returns (thr (K,), |L| bound (K,))."""
-        S = c_norm * marg.abar + abs(c0)
-        if self.margins == "rigorous":
+        light and heavy corners of a sub-box are not mixed up. Returns (thr (K,), |L(x0)| bound (K,))."""
+        S = c_norm * marg.accel_bound0() + abs(c0)
+        if not estimated and self.margins == "rigorous":
             return a_star - marg.face_drift(c_norm, k), S
         dth = speed * self.dt + 0.5 * marg.abar * self.dt * self.dt
         kap = np.minimum(self.kd * dth, 0.9)
@@ -349,37 +356,42 @@ class GeneralSampledFilter(SafetyFilter):
         thr = np.where(marg.ok & (self.kd * dth < 0.9), thr, -np.inf)
         return thr, S
 
-    def _active(self, data, marg, speed: float):
-        """Faces that may bind: (c, c0, threshold per sub-box (K,), task axis). A face cannot bind if for every
-        sub-box the bound |c| abar + |c0| of |L| is below its threshold."""
+    def _active(self, data, marg, speed: float, estimated: bool = False):
+        """Faces that may bind: (column, sign +1, c0, threshold per sub-box (K,), task axis). A face cannot
+        bind if for every sub-box the bound |c| |qdd(x0)| + |c0| of |L| is below its threshold."""
         active = []
         ok = bool(marg.ok.all())
-        for c, c0, a_star, _h, k in data:
+        for col, (c, c0, a_star, _h, k) in enumerate(data):
             cn = float(np.linalg.norm(c))
-            thr, S = self._threshold(marg, cn, c0, k, speed, a_star)
+            thr, S = self._threshold(marg, cn, c0, k, speed, a_star, estimated)
             if ok and np.all(S <= thr):
                 continue
-            active.append((c, c0, thr, k))
+            active.append((col, 1.0, c0, thr, k))
         return active, ok
 
-    def _coefficients(self, x0_terms, faces, part):
-        """Bernstein data (B2) of the faces' det-scaled conditions at x0 on every sub-box of ``part``:
-        (BA (R, F, n), Ba (R, F), Bd (R,), sub-box of each row (R,), min det on the grid)."""
+    def _coefficients(self, x0_terms, data, part):
+        """Bernstein data (B2) on every sub-box of ``part`` of the det-scaled conditions of every face of
+        ``data`` (columns 0..F-1) and of the joint accelerations qdd_j (columns F..F+n-1, c = e_j, for the
+        caps of (M4)): (BA (R, n, F + n), Ba (R, F + n), Bd (R,), sub-box of each row (R,), min det on the grid)."""
         D0, Ds, b0, bs = x0_terms
-        C = np.stack([f[0] for f in faces], axis=1)  # (n, F)
+        C = np.hstack([np.stack([f[0] for f in data], axis=1), np.eye(self.n)])  # (n, F + n)
         return face_coefficients(self.grid, D0, Ds, b0, bs, C, part.lo, part.hi)
 
     def _rows(self, coeffs, faces):
-        """Rows G u <= h (normalised), the sufficient conditions beta_k(u) <= 0 of (B2) with each row's
-        sub-box threshold; redundant rows (true for every torque of the box) are dropped."""
+        """Rows G u <= h (normalised), the sufficient conditions of (B2): for an entry (column, sign, c0,
+        thr per sub-box, _) the condition sign (L_col(u, s) - c0) + sign c0 <= thr, i.e.
+        sign BA_k u <= sign Ba_k + (thr - sign c0) Bd_k; redundant rows (true for every torque of the box)
+        are dropped."""
         BA, Ba, Bd, sub, _ = coeffs
         rows, rhs = [], []
-        for fi, (_c, c0, thr, _k) in enumerate(faces):
-            A = BA[:, :, fi]
-            t = thr[sub] - c0
-            r = Ba[:, fi] + t * Bd
-            mag = np.abs(A) @ self.U + np.abs(Ba[:, fi]) + np.abs(t) * np.abs(Bd)
-            r = r - ROW_SLACK * mag - 1e-300
+        for col, sg, c0, thr, _k in faces:
+            A = sg * BA[:, :, col]
+            t = thr[sub] - sg * c0
+            r = sg * Ba[:, col] + t * Bd
+            mag = np.abs(A) @ self.U + np.abs(Ba[:, col]) + np.abs(t) * np.abs(Bd)
+            with np.errstate(invalid="ignore"):
+                r = r - ROW_SLACK * mag - 1e-300
+            r = np.where(np.isnan(r), -np.inf, r)
             keep = np.abs(A) @ self.U > r
             if not keep.any():
                 continue
@@ -395,19 +407,13 @@ class GeneralSampledFilter(SafetyFilter):
             return np.zeros((0, self.n)), np.zeros(0)
         return np.vstack(rows), np.concatenate(rhs)
 
-    def _solve(self, ur, qa, dqa, terms, data, part):
-        """(status, u, coeffs, faces): status 'free' (no face can bind), 'ok' or 'infeasible'."""
-        D0, Ds, b0, bs = terms[:4]
-        marg = self._margins(qa, dqa, terms, part)
-        active, ok = self._active(data, marg, float(np.linalg.norm(dqa)))
-        if not ok:
-            self.margin_failures += 1
-        if not active:
-            return "free", None, None, active
-        coeffs = self._coefficients((D0, Ds, b0, bs), active, part)
-        if not ok or coeffs[4] <= 0.0 or not all(np.all(np.isfinite(f[2])) for f in active):
-            return "infeasible", None, coeffs, active
-        G, h = self._rows(coeffs, active)
+    def _project(self, ur, coeffs, faces):
+        """Projection of u_ref onto the rows of ``faces`` and the torque box: (feasible, u)."""
+        if any(not np.all(np.isfinite(f[3])) for f in faces):
+            return False, None
+        G, h = self._rows(coeffs, faces)
+        if not np.all(np.isfinite(h)):
+            return False, None
         u, feasible = project_polyhedron(ur, np.vstack([G, self._box_rows]), np.concatenate([h, self._box_rhs]),
                                          tol=5e-10)
         if feasible:
@@ -415,7 +421,88 @@ class GeneralSampledFilter(SafetyFilter):
             # (each <= 5e-10 per unit normal) stay inside that back-off
             u = np.minimum(np.maximum(u, -self.U), self.U)
             feasible = bool(np.all(G @ u <= h + 1.5e-9))
-        return ("ok" if feasible else "infeasible"), u, coeffs, active
+        return feasible, u
+
+    def _accel_caps(self, coeffs, u, K: int) -> np.ndarray:
+        """Rigorous upper bound per sub-box and joint of |qdd_j(x0, u, s)| over the sub-box (K, n), rad/s^2,
+        from the Bernstein coefficients of the columns e_j (inf where some det coefficient is <= 0)."""
+        BA, Ba, Bd, sub, _ = coeffs
+        F = BA.shape[2] - self.n
+        num = np.einsum("rnj,n->rj", BA[:, :, F:], np.asarray(u, dtype=float)) - Ba[:, F:]  # (R, n)
+        out = np.full((K, self.n), np.inf)
+        if np.any(Bd <= 0.0):
+            return out
+        val = np.abs(num) / Bd[:, None]
+        m = np.zeros((K, self.n))
+        np.maximum.at(m, sub, val)
+        return m * (1.0 + 1e-9) + 1e-12
+
+    def _capped(self, ur, qa, dqa, terms, data, part, coeffs, caps):
+        """One attempt with per-sub-box, per-joint caps (K, n) on |qdd_j(x0)| (rad/s^2): margins (M4)-(M5),
+        face rows with thresholds A* - e_B, cap rows; returns (feasible, u, faces)."""
+        D0, Ds = terms[0], terms[1]
+        cap2 = np.linalg.norm(caps, axis=1)  # (K,) bound of |qdd(x0)|_2
+        marg = capped_tick_margins(qa, dqa, terms, part.lo, part.hi, part.mu0(D0, Ds), cap2, self.dt, self._enclose)
+        if not marg.ok.all():
+            return False, None, None
+        active, _ = self._active(data, marg, float(np.linalg.norm(dqa)))
+        F = len(data)
+        faces = list(active)
+        if active:
+            for j in range(self.n):
+                for sg in (1.0, -1.0):
+                    faces.append((F + j, sg, 0.0, caps[:, j], None))
+        feasible, u = self._project(ur, coeffs, faces)
+        return feasible, u, faces
+
+    def _solve(self, ur, qa, dqa, terms, data, part):
+        """(status, u, coeffs, faces): status 'free' (no face can bind), 'ok' or 'infeasible'.
+
+        ``margins="estimated"``: one projection with the estimated margins. ``margins="rigorous"``: (1) the
+        whole-torque-box margins (M3): free, or a projection; (2) otherwise the acceleration-capped margins
+        (M4)-(M5) with caps from a seed torque (the projection with the estimated margins, then each
+        attempt's result), per sub-box 2x the seed's own |qdd_j| bound plus a floor; every certified torque
+        satisfies rows proven for its own caps."""
+        D0, Ds, b0, bs = terms[:4]
+        speed = float(np.linalg.norm(dqa))
+        marg = self._margins(qa, dqa, terms, part)
+        active, ok = self._active(data, marg, speed)
+        if not active and ok:
+            return "free", None, None, active
+        coeffs = self._coefficients((D0, Ds, b0, bs), data, part)
+        if coeffs[4] <= 0.0:
+            self.margin_failures += 1
+            return "infeasible", None, coeffs, active
+        u = None
+        if ok:
+            feasible, u = self._project(ur, coeffs, active)
+            if feasible:
+                return "ok", u, coeffs, active
+        if self.margins != "rigorous":
+            self.margin_failures += not ok
+            return "infeasible", u, coeffs, active
+        # (2) capped margins, seeded by the estimated-margin projection
+        m_est = self._margins(qa, dqa, terms, part, estimated=True)
+        act_est, ok_est = self._active(data, m_est, speed, estimated=True)
+        seed = np.minimum(np.maximum(ur, -self.U), self.U)
+        if act_est and ok_est:
+            _f, u_est = self._project(ur, coeffs, act_est)
+            if u_est is not None:
+                seed = np.minimum(np.maximum(u_est, -self.U), self.U)
+        K = part.lo.shape[0]
+        last_faces = active
+        base = self._accel_caps(coeffs, seed, K)
+        if np.all(np.isfinite(base)):
+            caps0 = self.cap_growth * base + self.cap_floor * base.max(axis=1, keepdims=True) + 1e-3
+            for it in range(self.cap_rounds):
+                caps = caps0 * self.cap_shrink ** (-it)
+                feasible, u2, faces = self._capped(ur, qa, dqa, terms, data, part, coeffs, caps)
+                if faces is not None:
+                    last_faces = faces
+                if feasible:
+                    return "ok", u2, coeffs, faces
+        self.margin_failures += 1
+        return "infeasible", u, coeffs, last_faces
 
     # ------------------------------------------------------------------ the filter
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
@@ -447,7 +534,7 @@ class GeneralSampledFilter(SafetyFilter):
         if status == "ok":
             return self._finish(u_ref, u, in_set, dqa)
         self.infeasible += 1
-        u = self._fallback(u_clip, u if u is not None else u_clip, (D0, Ds, b0, bs), active, coeffs)
+        u = self._fallback(u_clip, u if u is not None else u_clip, (D0, Ds, b0, bs), active, coeffs, data)
         return self._finish(u_ref, u, False, dqa)
 
     def _finish(self, u_ref, u, certified: bool, dq) -> tuple[float, ...]:
@@ -473,18 +560,16 @@ class GeneralSampledFilter(SafetyFilter):
             out.append(-c * float(np.min(self.U[nz] / np.abs(c[nz]))))
         return out
 
-    def _robust_brake(self, coeffs, face):
-        """argmin over the torque box of the Bernstein bound of max_s L(u, s) for one face: the LP
-        min thr s.t. BA_k u - Bd_k thr <= Ba_k - c0 Bd_k (all rows k), solved by OSQP (an estimate's helper:
-        the returned torque is then checked with the rigorous bound)."""
+    def _robust_brake(self, coeffs, col: int, c0: float, thr):
+        """argmin over the torque box of the Bernstein bound of max_s L(u, s) - thr_B for the face of column
+        ``col``: the LP min t s.t. BA_k u - Bd_k t <= Ba_k + (thr_k - c0) Bd_k (all rows k), solved by OSQP
+        (an estimate's helper: the returned torque is then checked with the rigorous bound)."""
         import osqp
         from scipy import sparse
 
         BA, Ba, Bd, sub, _ = coeffs
-        c0 = face[0][1]
-        e = -face[0][2][sub]  # the margin per row: L + e <= thr
-        A_rows = np.hstack([BA[:, :, 0], -Bd[:, None]])
-        ub = Ba[:, 0] - c0 * Bd - e * Bd
+        A_rows = np.hstack([BA[:, :, col], -Bd[:, None]])
+        ub = Ba[:, col] + (thr[sub] - c0) * Bd
         n = self.n
         A = sparse.csc_matrix(np.vstack([A_rows, np.hstack([np.eye(n), np.zeros((n, 1))])]))
         lo = np.concatenate([np.full(A_rows.shape[0], -np.inf), -self.U])
@@ -502,22 +587,24 @@ class GeneralSampledFilter(SafetyFilter):
 
     def _violation(self, u, coeffs, faces) -> float:
         """Rigorous upper bound (from the Bernstein coefficients, :func:`.bernstein.max_value`) of the
-        worst-case violation max over faces and scales of L(u, s) - threshold, in acceleration units."""
+        worst-case violation max over entries and scales of sign L_col(u, s) - threshold (acceleration units)."""
         if coeffs is None:
             return math.inf
         BA, Ba, Bd, sub, _ = coeffs
         worst = -math.inf
-        for fi, (_c, c0, thr, _k) in enumerate(faces):
-            worst = max(worst, max_value(BA[:, :, fi], Ba[:, fi], Bd, c0, u, thr[sub]))
+        for col, sg, c0, thr, _k in faces:
+            worst = max(worst, max_value(sg * BA[:, :, col], sg * Ba[:, col], Bd, sg * c0, u, thr[sub]))
         return worst
 
-    def _fallback(self, u_clip, u_last, x0_terms, faces, coeffs) -> np.ndarray:
+    def _fallback(self, u_clip, u_last, x0_terms, faces, coeffs, data) -> np.ndarray:
         """No admissible torque: the candidate (agent torque clipped, zero, the projection's last iterate,
-        each face's brake) with the smallest bound of the worst-case violation."""
+        each face's brake) with the smallest bound of the worst-case violation of the faces (caps ignored)."""
         U = self.U
+        F = len(data)
+        faces = [f for f in faces if f[0] < F]
         cands = [u_clip, np.zeros(self.n), np.minimum(np.maximum(np.asarray(u_last, float), -U), U)]
         for f in faces:
-            cands += self._brakes(x0_terms, f[0])
+            cands += self._brakes(x0_terms, data[f[0]][0])
         best, best_v = cands[0], math.inf
         for u in cands:
             v = self._violation(u, coeffs, faces)
@@ -573,8 +660,9 @@ class GeneralSampledFilter(SafetyFilter):
                 q, dq = st
                 D0, Ds, b0, bs, p, J, jd = self._terms(q, dq)
                 terms = (D0, Ds, b0, bs, J, jd)
-                marg = self._margins(q, dq, terms, self.part)
+                marg = self._margins(q, dq, terms, self.part, estimated=True)
                 data = self._face_data(q, dq, p, J, jd, 1.0)
+                coeffs = self._coefficients((D0, Ds, b0, bs), data, self.part)
                 report["samples"] += 1
                 if not marg.ok.all():
                     per_state.append(-math.inf)
@@ -584,11 +672,11 @@ class GeneralSampledFilter(SafetyFilter):
                 for i in pos + vel:
                     c, c0, _, _, k = data[i]
                     # worst-case L of the face's brake over the tick (+ margin) = the violation of A* = 0
-                    face = [(c, c0, self._threshold(marg, float(np.linalg.norm(c)), c0, k, speed, 0.0)[0], k)]
-                    coeffs = self._coefficients((D0, Ds, b0, bs), face, self.part)
+                    thr = self._threshold(marg, float(np.linalg.norm(c)), c0, k, speed, 0.0, estimated=True)[0]
+                    face = [(i, 1.0, c0, thr, k)]
                     best = min(self._violation(u, coeffs, face) for u in self._brakes((D0, Ds), c))
                     if best > -1.0:  # the simple brakes do not decelerate well: the best robust torque (LP)
-                        u_lp = self._robust_brake(coeffs, face)
+                        u_lp = self._robust_brake(coeffs, i, c0, thr)
                         if u_lp is not None:
                             best = min(best, self._violation(u_lp, coeffs, face))
                     decel = -best

@@ -16,9 +16,32 @@ x0; the ratio is quasi-convex in s). The enclosures' radii over X are what the f
 the det-scaled face condition (:mod:`.midrad`, :mod:`.general`) so that its rows hold on the whole tick
 (M3). Rigorous given the enclosures (``model.enclose``). A model without ``enclose`` gets an *estimated*
 enclosure (the functions at 2n + 1 points of X, radius doubled): not a proof, and the filter says so.
+
+**Drift relative to the chosen acceleration** (:func:`capped_tick_margins`). The bound above uses the
+whole torque box (abar ~ |u_max| / lambda_min), which at a light corner (0.1 kg, 1 ms) is 8-40x the
+braking deceleration. The exact identity (torque held: D(t) qdd(t) + b(t) = u = D(0) qdd(0) + b(0))
+
+    qdd(t) - qdd(0) = -D(x(t), s)^-1 (dD qdd(0) + db),   dD = D(x(t), s) - D(x0, s),  db = b(x(t), s) - b(x0, s)
+
+gives, for a torque whose tick-start acceleration is capped, |qdd_j(x0, u, s)| <= Q for every j and s
+(rows linear in u, added by the filter), Q2 = sqrt(n) Q >= |qdd(0)|_2 and
+
+    |qdd(t)|_2 <= Qbar_B = Q2 (1 + t_D,B) + t_b,B,     t_D,B = max_B dD(s) / lambda(s),  t_b,B = max_B db(s) / lambda(s)   (M4)
+
+over the reachable box X(a) of (M1) with a = max_B Qbar_B (fixed point: X is grown until Qbar fits).
+dD0 = 0 when the known inertia D0 does not depend on q (constant armature), so t_D is a *relative*
+change, invariant to a common scale of the masses: the light corner is not penalised. Then for a face
+L = c^T qdd + c0 (notes, section 1)
+
+    L(t) - L(0) = (c(t) - c(0))^T qdd(t) + c(0)^T (qdd(t) - qdd(0)) + c0(t) - c0(0),
+    |L(t) - L(0)| <= |dc| Qbar_B + |c| (t_D,B Q2 + t_b,B) + |dc0|                                     (M5)
+
+(|dc|, |dc0|: the radii of the face's Jacobian row and J_dot qd over X). (M3) is (M5) with Q2 = abar.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -74,7 +97,16 @@ class TickMargins:
     about the tick-start values: ``D0`` (n, n), ``D`` (p, n, n), ``b0`` (n,), ``b`` (p, n), ``J`` (k, n),
     ``jd`` (k,)."""
 
-    __slots__ = ("abar", "dJ", "djd", "gbias", "ok", "radii", "rung", "t_D", "t_b")
+    __slots__ = ("abar", "cap", "dJ", "djd", "gbias", "k", "ok", "radii", "rung", "t_D", "t_b")
+
+    def __init__(self, K: int = 0, k: int = 1) -> None:
+        self.ok = np.zeros(K, dtype=bool)
+        self.abar = np.full(K, np.inf)
+        self.rung = np.zeros(K, dtype=int)
+        self.radii = []
+        self.cap = None  # Q2 of (M4) (bound of |qdd(0)|_2 imposed by rows) or None (the whole torque box)
+        self.k = k
+        self.gbias = None
 
     def prepare(self, verts: np.ndarray, mu0_vertices: np.ndarray) -> None:
         """Per sub-box constants of (M3): t_b = max_v db(s_v) / lambda(s_v), t_D = max_v dD(s_v) / lambda(s_v)
@@ -83,7 +115,7 @@ class TickMargins:
         K = self.ok.shape[0]
         self.t_b = np.full(K, np.inf)
         self.t_D = np.full(K, np.inf)
-        k = self.radii[0]["J"].shape[0] if self.radii else 1
+        k = self.radii[0]["J"].shape[0] if self.radii else self.k
         self.dJ = np.full((K, k), np.inf)
         self.djd = np.full((K, k), np.inf)
         for i, r in enumerate(self.radii):
@@ -104,12 +136,91 @@ class TickMargins:
             self.djd[sel] = r["jd"]
 
     def face_drift(self, c_norm: float, task_axis: int | None) -> np.ndarray:
-        """(M3) per sub-box: a bound on |L(x(t)) - L(x0)| over the tick for every torque of the box and every
-        scale of the sub-box, for a face with |c(x0)| = c_norm (task_axis None: a joint face, dc = dc0 = 0)."""
+        """(M3) / (M5) per sub-box: a bound on |L(x(t)) - L(x0)| over the tick for every scale of the sub-box
+        and every torque of the box (``cap`` None) or every torque whose rows cap |qdd(0)|_2 by ``cap``,
+        for a face with |c(x0)| = c_norm (task_axis None: a joint face, dc = dc0 = 0)."""
         dc = self.dJ[:, task_axis] if task_axis is not None else 0.0
         dc0 = self.djd[:, task_axis] if task_axis is not None else 0.0
-        e = dc * self.abar + c_norm * (self.t_b + self.t_D * self.abar) + dc0
+        q0 = self.abar if self.cap is None else self.cap
+        with np.errstate(invalid="ignore"):
+            e = dc * self.abar + c_norm * (self.t_b + self.t_D * q0) + dc0
         return np.where(self.ok, e, np.inf)
+
+    def accel_bound0(self) -> np.ndarray:
+        """Bound of |qdd(x0)|_2 at the tick start per sub-box (K,) (rad/s^2): the cap, or abar."""
+        return self.abar if self.cap is None else np.where(self.ok, self.cap, np.inf)
+
+
+def _radii(E, x0_terms) -> dict:
+    """Entrywise radii of an enclosure about the tick-start values (dict of :class:`TickMargins`)."""
+    D0, Ds, b0, bs, J, jd = x0_terms
+    return {"D0": _rad(E.D0, D0), "D": np.array([_rad(e, v) for e, v in zip(E.D, Ds, strict=True)]),
+            "b0": _rad(E.b0, b0), "b": np.array([_rad(e, v) for e, v in zip(E.b, bs, strict=True)]),
+            "J": _rad(E.J, J), "jd": _rad(E.jd, jd)}
+
+
+def _vertices(sub_lo, sub_hi) -> np.ndarray:
+    p = sub_lo.shape[1]
+    corners = np.array(list(np.ndindex(*(2,) * p)), dtype=float)
+    return sub_lo[:, None, :] + corners[None, :, :] * (sub_hi - sub_lo)[:, None, :]  # (K, 2^p, p)
+
+
+def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, cap, dt: float, enclose,
+                        grow: float = 1.25, ladder: float = 2.0, max_iter: int = 8) -> TickMargins:
+    """(M4) per sub-box B = [sub_lo, sub_hi] (K, p) for torques with |qdd(x0, u, s)|_2 <= cap_B (rad/s^2,
+    ``cap`` (K,) or a scalar) for every s of B (the filter adds the rows that impose it).
+
+    Each B gets a reachable box X(a_B) (M1); the a_B live on a geometric ladder (ratio ``ladder``, one
+    enclosure per rung used) and start at ``grow`` x cap_B; B moves up the ladder until
+    Qbar_B = cap_B (1 + t_D,B) + t_b,B <= a_B (then its trajectory stays in X(a_B) for the whole tick, the
+    a priori argument of (M1)) or its lambda bound fails. ``ok``: converged; ``abar`` = Qbar_B bounds
+    |qdd(t)|_2 over the tick. Returns a prepared :class:`TickMargins` with ``cap`` (K,) set."""
+    K = sub_lo.shape[0]
+    k = int(np.asarray(x0_terms[4]).shape[0])
+    cap = np.broadcast_to(np.asarray(cap, dtype=float), (K,)).copy()
+    verts = _vertices(sub_lo, sub_hi)
+    adq = np.abs(dq0)
+    out = TickMargins(K, k)
+    out.cap = cap
+    good_in = np.isfinite(cap) & (cap >= 0.0) & np.all(np.isfinite(mu0_vertices), axis=1)
+    if not good_in.any():
+        out.prepare(verts, mu0_vertices)
+        return out
+    base = max(float(cap[good_in].min()), 1e-6) * grow
+    rung = np.zeros(K, dtype=int)
+    rung[good_in] = np.maximum(np.ceil(np.log(grow * np.maximum(cap[good_in], 1e-6) / base) / math.log(ladder) - 1e-12), 0)
+    todo = good_in.copy()
+    cache: dict = {}
+    for _ in range(max_iter):
+        if not todo.any():
+            break
+        for r in np.unique(rung[todo]):
+            sel = todo & (rung == r)
+            a = base * ladder ** int(r)
+            if r not in cache:
+                dqr = adq * dt + 0.5 * a * dt * dt
+                E = enclose(q0 - dqr, q0 + dqr, dq0 - a * dt, dq0 + a * dt)
+                cache[r] = _radii(E, x0_terms)
+            trial = TickMargins(K, k)
+            trial.ok = sel.copy()
+            trial.rung = np.zeros(K, dtype=int)
+            trial.radii = [cache[r]]
+            trial.prepare(verts, mu0_vertices)
+            qbar = cap * (1.0 + trial.t_D) + trial.t_b
+            fit = sel & np.isfinite(qbar) & (qbar <= a)
+            dead = sel & ~np.isfinite(qbar)
+            out.ok[fit] = True
+            out.abar[fit] = qbar[fit]
+            out.rung[fit] = len(out.radii)
+            if fit.any():
+                out.radii.append(cache[r])
+            todo &= ~(fit | dead)
+            grow_sel = sel & ~fit & ~dead
+            if grow_sel.any():
+                need = np.log(np.maximum(qbar[grow_sel], a) * grow / base) / math.log(ladder)
+                rung[grow_sel] = np.maximum(rung[grow_sel] + 1, np.ceil(need - 1e-12)).astype(int)
+    out.prepare(verts, mu0_vertices)
+    return out
 
 
 def tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, u_norm: float, dt: float, enclose,
@@ -127,11 +238,7 @@ def tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, u_norm: float,
     """
     D0, Ds, b0, bs, J, jd = x0_terms
     K = sub_lo.shape[0]
-    out = TickMargins()
-    out.ok = np.zeros(K, dtype=bool)
-    out.abar = np.full(K, np.inf)
-    out.rung = np.zeros(K, dtype=int)
-    out.radii = []
+    out = TickMargins(K, int(np.asarray(J).shape[0]))
     mu_min = mu0_vertices.min(axis=1)  # (K,)
     if not np.all(np.isfinite(mu_min)):
         return out
@@ -143,18 +250,14 @@ def tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, u_norm: float,
     a = 1.1 * float(np.nanmin(crude))
     adq = np.abs(dq0)
     todo = np.isfinite(crude)
-    p = sub_lo.shape[1]
-    corners = np.array(list(np.ndindex(*(2,) * p)), dtype=float)
-    verts = sub_lo[:, None, :] + corners[None, :, :] * (sub_hi - sub_lo)[:, None, :]  # (K, 2^p, p)
+    verts = _vertices(sub_lo, sub_hi)
     for _ in range(max_levels):
         if not todo.any():
             break
         dv = a * dt
         dqr = adq * dt + 0.5 * a * dt * dt
         E = enclose(q0 - dqr, q0 + dqr, dq0 - dv, dq0 + dv)
-        rad = {"D0": _rad(E.D0, D0), "D": np.array([_rad(e, v) for e, v in zip(E.D, Ds, strict=True)]),
-               "b0": _rad(E.b0, b0), "b": np.array([_rad(e, v) for e, v in zip(E.b, bs, strict=True)]),
-               "J": _rad(E.J, J), "jd": _rad(E.jd, jd)}
+        rad = _radii(E, x0_terms)
         dD0 = float(np.linalg.norm(rad["D0"]))
         dDi = np.linalg.norm(rad["D"], axis=(1, 2))
         bmag0 = float(np.linalg.norm(_mag(E.b0)))
@@ -186,20 +289,16 @@ def tick_margins_estimated(x0_terms, sub_lo, sub_hi, mu0_vertices, u_norm: float
     tick is not bounded, hence ``growth``)."""
     b0, bs = x0_terms[2], x0_terms[3]
     K = sub_lo.shape[0]
-    p = sub_lo.shape[1]
-    corners = np.array(list(np.ndindex(*(2,) * p)), dtype=float)
-    verts = sub_lo[:, None, :] + corners[None, :, :] * (sub_hi - sub_lo)[:, None, :]
+    verts = _vertices(sub_lo, sub_hi)
     bv = b0 + verts @ bs  # (K, 2^p, n)
     num = u_norm + np.linalg.norm(bv, axis=2)
-    out = TickMargins()
+    out = TickMargins(K, int(np.asarray(x0_terms[4]).shape[0]))
     out.ok = mu0_vertices.min(axis=1) > 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / np.where(mu0_vertices > 0, mu0_vertices, 1.0)
         out.abar = np.where(out.ok, growth * (num * inv).max(axis=1), np.inf)
         out.gbias = np.where(out.ok, (np.linalg.norm(bv, axis=2) * inv).max(axis=1), np.inf)
-    out.rung = np.zeros(K, dtype=int)
-    out.radii = []
     return out
 
 
-__all__ = ["TickMargins", "estimated_enclosure", "tick_margins", "tick_margins_estimated"]
+__all__ = ["TickMargins", "capped_tick_margins", "estimated_enclosure", "tick_margins", "tick_margins_estimated"]
