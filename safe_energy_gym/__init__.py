@@ -23,7 +23,12 @@ from .envs import register_envs
 from .episode_cost import EPISODE_INFO_KEYS, EpisodeCostWrapper
 from .errors import SafeEnergyGymError
 from .models import InertiaBounds, Pendulum, PlanarChain, RobotModel, TwoLinkArm, arm_bounds, pendulum_bounds
-from .wrappers import EnergyCBFSafetyWrapper, ModelBasedCBFSafetyWrapper
+from .wrappers import (
+    EnergyCBFSafetyWrapper,
+    ModelBasedCBFSafetyWrapper,
+    VectorEnergyCBFSafetyWrapper,
+    VectorEpisodeCostWrapper,
+)
 
 __version__ = "0.1.0"
 
@@ -45,6 +50,8 @@ __all__ = [
     "SafetyFilter",
     "SafetySpec",
     "TwoLinkArm",
+    "VectorEnergyCBFSafetyWrapper",
+    "VectorEpisodeCostWrapper",
     "VelocityLimit",
     "__version__",
     "arm_bounds",

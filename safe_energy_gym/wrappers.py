@@ -262,3 +262,225 @@ class ModelBasedCBFSafetyWrapper(EnergyCBFSafetyWrapper):
     def __init__(self, env: gym.Env, backend: str = "closed-form", **kwargs: Any) -> None:
         kwargs.pop("formulation", None)
         super().__init__(env, backend=backend, formulation="model-based", **kwargs)
+
+
+# ---------------------------------------------------------------------------------------------------- vector envs
+
+
+def _vector_safety_wrappers(env) -> list:
+    """The VectorEnergyCBFSafetyWrapper instances in a vector env's wrapper chain (outermost first)."""
+    out = []
+    while isinstance(env, gym.vector.VectorWrapper):
+        if isinstance(env, VectorEnergyCBFSafetyWrapper):
+            out.append(env)
+        env = env.env
+    return out
+
+
+def _step_masks(info: dict[str, Any], n_envs: int) -> tuple[np.ndarray, np.ndarray]:
+    """(envs whose ``info`` entries come from a step, envs that ended this step under SAME_STEP autoreset,
+    whose step entries are in ``info["final_info"]``), each (N,) bool, from the ``"_cost"`` masks."""
+    stepped = np.asarray(info.get("_cost", np.zeros(n_envs, dtype=bool)), dtype=bool)
+    ended = np.asarray(info.get("_final_info", np.zeros(n_envs, dtype=bool)), dtype=bool)
+    return stepped, ended
+
+
+def _put_masked(target: dict[str, Any], values: dict[str, np.ndarray], mask: np.ndarray) -> None:
+    """Write ``values`` (arrays over all envs) into ``target`` as Gymnasium vector infos: zeros where
+    ``mask`` is False, and a ``"_key"`` mask per key."""
+    for key, vals in values.items():
+        out = np.full(vals.shape, None, dtype=object) if vals.dtype == object else np.zeros_like(vals)
+        out[mask] = vals[mask]
+        target[key] = out
+        target["_" + key] = mask.copy()
+
+
+class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstructorArgs):
+    """:class:`EnergyCBFSafetyWrapper` for a native vector env (:mod:`safe_energy_gym.envs.vector`): one
+    batched filter (:func:`~safe_energy_gym.cbf.batch.make_batch_filter`: a compiled kernel where one is
+    registered, else N scalar filters) in the env's per-tick hook, for all N envs at once.
+
+    Args: ``env`` (a vector env with ``safety_spec`` and ``set_torque_filter_batch``, e.g.
+    ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``), ``backend``,
+    ``formulation`` and ``**filter_kwargs`` as :class:`EnergyCBFSafetyWrapper`.
+
+    ``info["safety"]`` after every step: the scalar wrapper's keys, each an array over the envs with its
+    ``"_key"`` mask (and ``info["_safety"]``), env by env the same meaning: ``intervened`` (N,) bool,
+    ``intervention_ticks`` (N,) int, ``u_agent`` / ``u_applied`` (N, n) N m, ``certified`` (N,) bool,
+    ``uncertified_ticks`` (N,) int, ``fallbacks`` (N,) int, ``peak_torque`` / ``peak_command`` (N,) N m,
+    ``solver`` and ``formulation`` (N,) object arrays of str. The envs that reset in this step under
+    NEXT_STEP autoreset have no entry (mask False), as in ``SyncVectorEnv``; under SAME_STEP the entries
+    of the envs that ended are in ``info["final_info"]["safety"]``.
+
+    Lifecycle as the scalar wrapper: one per env (a second raises), ``reset``/``step`` after ``close()``
+    raise :class:`~safe_energy_gym.errors.WrapperClosedError`, and a step whose installed batch filter is
+    not this wrapper's raises.
+    """
+
+    def __init__(self, env: gym.vector.VectorEnv, backend: str = "closed-form", formulation: str = "sampled",
+                 **filter_kwargs: Any) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, backend=backend, formulation=formulation, **filter_kwargs)
+        gym.vector.VectorWrapper.__init__(self, env)
+        self._closed = False
+        inner = _vector_safety_wrappers(env)
+        if inner:
+            raise InvalidParameterError(
+                f"VectorEnergyCBFSafetyWrapper: got a vector env that already has a safety wrapper "
+                f"({inner[0].formulation!r}, {inner[0].backend!r}); expected one without: two wrappers would fight "
+                "over the one actuator hook. Wrap the unwrapped vector env once, with the formulation you want."
+            )
+        base: Any = env.unwrapped
+        if not callable(getattr(base, "set_torque_filter_batch", None)) or getattr(base, "safety_spec", None) is None:
+            raise InvalidParameterError(
+                f"VectorEnergyCBFSafetyWrapper: {type(base).__name__} has no set_torque_filter_batch hook or no "
+                "safety_spec; expected a safe_energy_gym native vector env (gym.make_vec(id, num_envs=N, "
+                "vectorization_mode='vector_entry_point')). For other vector envs wrap each scalar env with "
+                "EnergyCBFSafetyWrapper (gym.make_vec(..., vectorization_mode='sync', wrappers=[...]))."
+            )
+        if base.torque_filter_batch is not None:
+            raise InvalidParameterError(
+                f"VectorEnergyCBFSafetyWrapper: {type(base).__name__} already has a batch torque filter installed "
+                f"({type(base.torque_filter_batch).__name__}); expected none. close() that wrapper first, or wrap "
+                "a fresh vector env."
+            )
+        from .cbf.batch import make_batch_filter
+
+        self.safety_spec: SafetySpec = base.safety_spec
+        self.formulation = canonical_formulation(formulation)
+        self.backend = backend
+        self.filter = make_batch_filter(self.formulation, self.safety_spec, base.num_envs, backend=backend,
+                                        **filter_kwargs)
+        self.formulation = getattr(self.filter, "formulation", self.formulation)
+        base.set_torque_filter_batch(self.filter)
+        self._ticks_per_step = int(base.ticks_per_step)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise WrapperClosedError(
+                "VectorEnergyCBFSafetyWrapper: got reset()/step() after close(); expected an open wrapper: close() "
+                "removed the safety filter from the env. Create a new wrapper (or gym.make_vec the env again)."
+            )
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset the vector env (it resets the filter of the envs that reset)."""
+        self._check_open()
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.filter.pop_stats()
+        return obs, info
+
+    def step(self, actions: Any):
+        """Step every env with every tick's torque filtered; ``info["safety"]`` says what the filter did."""
+        self._check_open()
+        base: Any = self.env.unwrapped
+        if base.torque_filter_batch is not self.filter:
+            installed = base.torque_filter_batch
+            raise SafeEnergyGymError(
+                f"VectorEnergyCBFSafetyWrapper: the env's installed batch torque filter is "
+                f"{type(installed).__name__ if installed is not None else None}, not this wrapper's: it was removed or "
+                "replaced (set_torque_filter_batch called on the env); expected the wrapper's own filter. Use one "
+                "safety wrapper per env and do not change its hook."
+            )
+        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        st = self.filter.pop_stats()
+        N, T = self.num_envs, self._ticks_per_step
+        safety = {
+            "intervened": np.asarray(st.intervened) > 0,
+            "intervention_ticks": np.asarray(st.intervened, dtype=np.int64),
+            "u_agent": np.array(st.last_ref, dtype=np.float64),
+            "u_applied": np.array(st.last_u, dtype=np.float64),
+            "certified": (np.asarray(st.uncertified) == 0) & (np.asarray(st.ticks) >= T),
+            "uncertified_ticks": np.asarray(st.uncertified + np.maximum(0, T - np.asarray(st.ticks)), dtype=np.int64),
+            "solver": np.full(N, self.backend, dtype=object),
+            "fallbacks": np.asarray(st.fallbacks, dtype=np.int64),
+            "formulation": np.full(N, self.formulation, dtype=object),
+            "peak_torque": np.asarray(st.peak_torque, dtype=np.float64),
+            "peak_command": np.asarray(st.peak_command, dtype=np.float64),
+        }
+        stepped, ended = _step_masks(info, N)
+        info = dict(info)
+        if stepped.any():  # as SyncVectorEnv: no key when no env reports one
+            info["safety"] = {}
+            _put_masked(info["safety"], safety, stepped)
+            info["_safety"] = stepped.copy()
+        if ended.any():
+            final = dict(info["final_info"])
+            final["safety"] = {}
+            _put_masked(final["safety"], safety, ended)
+            final["_safety"] = ended.copy()
+            info["final_info"] = final
+        return obs, rewards, terminated, truncated, info
+
+    def close(self) -> None:
+        """Remove the filter from the env's hook and close the env; the wrapper refuses reset/step afterwards."""
+        if not self._closed:
+            base: Any = self.env.unwrapped
+            if getattr(base, "torque_filter_batch", None) is self.filter:
+                base.set_torque_filter_batch(None)
+        self._closed = True
+        super().close()
+
+    def __repr__(self) -> str:
+        spec = self.safety_spec
+        kind = getattr(spec.constraint, "kind", type(spec.constraint).__name__)
+        return (f"<VectorEnergyCBFSafetyWrapper formulation={self.formulation!r} backend={self.backend!r} "
+                f"filter={type(self.filter).__name__} robot={type(spec.model).__name__} constraint={kind} "
+                f"num_envs={self.num_envs}{' closed' if self._closed else ''} {self.env}>")
+
+    __str__ = __repr__
+
+
+class VectorEpisodeCostWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstructorArgs):
+    """:class:`~safe_energy_gym.episode_cost.EpisodeCostWrapper` for vector envs: per-env running totals
+    ``episode_cost`` (N,) float, ``episode_violation_ticks`` (N,) int and ``episode_interventions`` (N,)
+    int in every info (with ``"_key"`` masks), laid out as ``SyncVectorEnv`` of scalar envs with
+    ``EpisodeCostWrapper`` lays them out (an env that resets reports zeros; under SAME_STEP the ended
+    episode's totals are in ``info["final_info"]``)."""
+
+    def __init__(self, env: gym.vector.VectorEnv) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.vector.VectorWrapper.__init__(self, env)
+        N = self.num_envs
+        self.episode_cost = np.zeros(N)
+        self.episode_violation_ticks = np.zeros(N, dtype=np.int64)
+        self.episode_interventions = np.zeros(N, dtype=np.int64)
+
+    def _totals(self) -> dict[str, np.ndarray]:
+        return {"episode_cost": self.episode_cost.copy(), "episode_violation_ticks": self.episode_violation_ticks.copy(),
+                "episode_interventions": self.episode_interventions.copy()}
+
+    def _zero(self, mask: np.ndarray) -> None:
+        self.episode_cost[mask] = 0.0
+        self.episode_violation_ticks[mask] = 0
+        self.episode_interventions[mask] = 0
+
+    def _accumulate(self, info: dict[str, Any], mask: np.ndarray) -> None:
+        self.episode_cost[mask] += np.asarray(info.get("cost", np.zeros(self.num_envs)))[mask]
+        self.episode_violation_ticks[mask] += np.asarray(info.get("violation_ticks", np.zeros(self.num_envs, int)))[mask]
+        safety = info.get("safety")
+        if isinstance(safety, dict) and "intervened" in safety:
+            self.episode_interventions[mask] += np.asarray(safety["intervened"], dtype=np.int64)[mask]
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        mask = None if options is None else options.get("reset_mask")
+        obs, info = self.env.reset(seed=seed, options=options)
+        mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        self._zero(mask)
+        info = dict(info)
+        _put_masked(info, self._totals(), mask)
+        return obs, info
+
+    def step(self, actions: Any):
+        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        N = self.num_envs
+        stepped, ended = _step_masks(info, N)
+        info = dict(info)
+        self._accumulate(info, stepped)
+        if ended.any():
+            final = dict(info["final_info"])
+            self._accumulate(final, ended)
+            _put_masked(final, self._totals(), ended)
+            info["final_info"] = final
+        reset_now = ~stepped  # NEXT_STEP resets and SAME_STEP ends: the info entry is the reset's
+        self._zero(reset_now)
+        _put_masked(info, self._totals(), np.ones(N, dtype=bool))
+        return obs, rewards, terminated, truncated, info

@@ -122,6 +122,7 @@ class RobotVectorEnv(VectorEnv):
         self._steps = np.zeros(N, dtype=np.int64)
         self._obs = np.zeros((N, *self.single_observation_space.shape), dtype=np.float32)
         self._autoreset = np.zeros(N, dtype=bool)
+        self._filter_reset_pending = np.zeros(N, dtype=bool)
         self._needs_reset = True
         self._filter = None
         self._closed = False
@@ -207,6 +208,7 @@ class RobotVectorEnv(VectorEnv):
             info = self._reset_one(i, seed=seeds[i], options=opts or None)
             self._add_info(infos, info, i)
         self._autoreset[mask] = False
+        self._filter_reset_pending[mask] = False
         if self._filter is not None:
             self._filter.reset(mask)
         self._needs_reset = False
@@ -228,6 +230,9 @@ class RobotVectorEnv(VectorEnv):
                 f"env {i} ended its episode (autoreset_mode=Disabled): reset it with "
                 "reset(options={'reset_mask': mask}) before stepping it again."
             )
+        if self._filter is not None and self._filter_reset_pending.any():
+            self._filter.reset(self._filter_reset_pending)
+        self._filter_reset_pending[:] = False
         infos: dict[str, Any] = {}
         for i in np.flatnonzero(resetting):
             self._add_info(infos, self._reset_one(i, seed=None, options=None), i)
@@ -263,8 +268,8 @@ class RobotVectorEnv(VectorEnv):
             self._put_infos(infos, step_info, idx, kept)
             for i in ended:
                 self._add_info(infos, self._reset_one(i, seed=None, options=None), i)
-            if self._filter is not None:
-                self._filter.reset(done)
+            # the filter of the ended envs is reset before their next tick, after the wrapper read its stats
+            self._filter_reset_pending |= done
         elif idx.size:
             self._put_infos(infos, step_info, idx, idx)
         self._autoreset = done if mode != AutoresetMode.SAME_STEP else np.zeros(N, dtype=bool)
