@@ -191,15 +191,18 @@ def _native_or_skip(env_id: str, n: int, **kwargs):
         pytest.skip(f"gym.make_vec({env_id}, vectorization_mode='vector_entry_point') raises: {exc!r}")
 
 
-@pytest.mark.parametrize("env_id", [PENDULUM_ID, "safe_energy_gym/SafePendulum-v0"])
-def test_native_vector_env_through_the_adapter_equals_dummy_vec_env_of_scalar_envs(env_id):
+@pytest.mark.parametrize(("env_id", "mode"), [(PENDULUM_ID, AutoresetMode.SAME_STEP), (PENDULUM_ID, AutoresetMode.NEXT_STEP),
+                                             ("safe_energy_gym/SafePendulum-v0", None)], ids=str)
+def test_native_vector_env_through_the_adapter_equals_dummy_vec_env_of_scalar_envs(env_id, mode):
     """Seeded, env by env, over a full 200-step episode and into the next: the native env's autoreset seen
     through the adapter is SB3's (terminal_observation, episode stats, no reset step)."""
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     n = 4
-    ours = GymnasiumVecEnv(_native_or_skip(env_id, n))
+    native = _native_or_skip(env_id, n, **({} if mode is None else {"autoreset_mode": mode}))
+    assert mode is None or native.metadata["autoreset_mode"] == mode
+    ours = GymnasiumVecEnv(native)
     ref = DummyVecEnv([lambda: Monitor(EpisodeCostWrapper(gym.make(env_id)), info_keywords=EPISODE_INFO_KEYS)
                        for _ in range(n)])
     try:
@@ -223,3 +226,22 @@ def test_native_vector_env_through_the_adapter_equals_dummy_vec_env_of_scalar_en
     finally:
         ours.close()
         ref.close()
+
+
+def test_safety_eval_callback_and_evaluate_policy_read_the_adapters_episodes():
+    """SB3's evaluate_policy (through SafetyEvalCallback) on the adapter: one return and one cost per episode."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from safe_energy_gym.agents.eval_callback import SafetyEvalCallback
+
+    def make_adapter():
+        return GymnasiumVecEnv(SyncVectorEnv([_scalar_factory(PENDULUM_ID, 3, "none") for _ in range(2)]))
+
+    model = PPO("MlpPolicy", make_adapter(), n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu")
+    returns, lengths = evaluate_policy(model, make_adapter(), n_eval_episodes=4, return_episode_rewards=True)
+    assert lengths == [8, 8, 8, 8] and len(returns) == 4
+    cb = SafetyEvalCallback(make_adapter(), eval_freq=8, n_eval_episodes=2)
+    model.learn(16, callback=cb)
+    assert cb.evaluations_cost and all(len(ev) == 2 for ev in cb.evaluations_cost)
+    assert all(0 <= c <= 8 for ev in cb.evaluations_cost for c, _, _ in ev)
