@@ -9,13 +9,14 @@ Data layout (all float64, SI units):
 
 - ``cfg`` (:data:`CFG_SIZE`,): the settings shared by every env, indices ``C_*`` below (link length l (m),
   g (m/s^2), u_max (N m), tick dt (s), a_b (m/s^2), lam, h_smooth (m), eps_d (m), eps_v (m/s), drift, lam_v,
-  max_exchange, identify, the velocity limit (flag, axis, v_max m/s), the declared mass box (kg));
-- ``faces`` (4, 3): per face of the box (axis k, sign sigma, bound m);
+  max_exchange, identify, the velocity limit (flag, axis, v_max m/s), the declared mass box (kg)), then the
+  4 faces of the box as (4, 3) rows (axis k, sign sigma, bound m) from ``C_FACES``;
 - ``st`` (:data:`ST_SIZE`,) per env (``(N, ST_SIZE)`` batched): the identified mass box (m1_lo, m1_hi,
   m2_lo, m2_hi) kg, the previous tick (q1, q2, w1, w2, u0, u1) and whether there is one, the tick
   counter of the identification schedule, and the counters not_converged, infeasible, exchange_rounds;
-- scratch ``act`` (5, 7) (the active functionals: 6 mass-free pieces and the bound A*), ``rows``
-  (4 + 5 (max_exchange + 1), 3) (torque box + cuts), ``poly`` (2, 64, 2) (clipping buffers).
+- scratch ``work`` (1-D, :func:`make_work`): ``act`` (5, 7) (the active functionals: 6 mass-free pieces
+  and the bound A*), ``poly`` (2, 64, 2) (clipping buffers), ``rows`` (4 + 5 (max_exchange + 1), 3)
+  (torque box + cuts); :func:`work_views` unpacks it. Few arrays per call: the dispatch costs per array.
 """
 
 from __future__ import annotations
@@ -31,29 +32,41 @@ from .qp2 import project_polygon_rows
 # ---- cfg indices
 C_L, C_G, C_U0, C_U1, C_DT, C_AB, C_LAM, C_HS, C_EPSD, C_EPSV, C_DRIFT, C_LAMV, C_MAXEX, C_IDENT = range(14)
 C_HASVEL, C_VAXIS, C_VMAX, C_BOX0 = 14, 15, 16, 17  # C_BOX0..C_BOX0 + 3: the declared mass box
-CFG_SIZE = 21
+C_FACES = 21  # 4 faces x (k, sigma, bound)
+CFG_SIZE = C_FACES + 12
 # ---- per-env state indices
 S_BOX, S_PREV, S_HASPREV, S_TICKNO, S_NOTCONV, S_INFEAS, S_ROUNDS = 0, 4, 10, 11, 12, 13, 14
 ST_SIZE = 15
 N_ACT = 5  # at most 4 faces + 1 velocity limit
 POLY_CAP = 64  # Sutherland-Hodgman on 4 strips: at most doubles per strip from 4 vertices
+W_ACT, W_POLY, W_ROWS = 0, N_ACT * 7, N_ACT * 7 + 4 * POLY_CAP
 
 
 def make_cfg(l, g, u_max, dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange, identify,
-             velocity, box0) -> np.ndarray:
-    """The settings array (see the module docstring). velocity: (axis, v_max) or None."""
+             velocity, box0, faces) -> np.ndarray:
+    """The settings array (see the module docstring). velocity: (axis, v_max) or None; faces: 4 rows of
+    (axis k, sigma, bound m)."""
     cfg = np.zeros(CFG_SIZE)
     cfg[:14] = (l, g, u_max[0], u_max[1], dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange,
                 1.0 if identify else 0.0)
     if velocity is not None:
         cfg[C_HASVEL], cfg[C_VAXIS], cfg[C_VMAX] = 1.0, velocity[0], velocity[1]
     cfg[C_BOX0:C_BOX0 + 4] = box0
+    cfg[C_FACES:] = np.asarray(faces, dtype=np.float64).reshape(12)
     return cfg
 
 
-def make_scratch(max_exchange: int):
-    """(act, rows, poly) work arrays for one env at a time."""
-    return np.zeros((N_ACT, 7)), np.zeros((4 + N_ACT * (max_exchange + 1), 3)), np.zeros((2, POLY_CAP, 2))
+def make_work(max_exchange: int) -> np.ndarray:
+    """The scratch array for one env at a time (see :func:`work_views`)."""
+    return np.zeros(W_ROWS + 3 * (4 + N_ACT * (max_exchange + 1)))
+
+
+@njit(error_model="numpy")
+def work_views(cfg, work):
+    """(faces (4, 3), act (5, 7), poly (2, 64, 2), rows (R, 3)): views of cfg and the scratch."""
+    n_rows = 4 + N_ACT * (int(cfg[C_MAXEX]) + 1)
+    return (cfg[C_FACES:C_FACES + 12].reshape((4, 3)), work[W_ACT:W_POLY].reshape((N_ACT, 7)),
+            work[W_POLY:W_ROWS].reshape((2, POLY_CAP, 2)), work[W_ROWS:W_ROWS + 3 * n_rows].reshape((n_rows, 3)))
 
 
 @njit(error_model="numpy")
@@ -421,10 +434,11 @@ def end_tick(cfg, st, q1, q2, w1, w2, u0, u1) -> None:
 
 
 @njit(error_model="numpy")
-def arm_tick(cfg, faces, st, act, rows, poly, q1, q2, w1, w2, ur0, ur1):
+def arm_tick(cfg, st, work, q1, q2, w1, w2, ur0, ur1):
     """One tick of the arm filter for one env (closed-form backend): :func:`begin_tick`, the limits, the
     cutting planes, :func:`end_tick`. Returns (u0, u1, certified) before the actuator clip of
     :meth:`SafetyFilter._record`."""
+    faces, act, poly, rows = work_views(cfg, work)
     begin_tick(cfg, st, q1, q2, w1, w2, rows[:4], poly)
     n_act, s2, inside = limits(cfg, faces, st[S_BOX:S_BOX + 4], q1, q2, w1, w2, act)
     u0, u1, cert, broke = solve_tick(cfg, st, act, n_act, s2, inside, rows, ur0, ur1, w1, w2)
@@ -435,19 +449,28 @@ def arm_tick(cfg, faces, st, act, rows, poly, q1, q2, w1, w2, ur0, ur1):
 
 
 @njit(error_model="numpy")
-def arm_batch_tick(cfg, faces, st, act, rows, poly, q, dq, u_ref, out, certified, intervened, counts, peaks,
-                   last):
+def first_non_finite(q, dq, u_ref) -> int:
+    """The first env index with a non-finite input, or -1."""
+    for i in range(q.shape[0]):
+        for j in range(2):
+            if not (math.isfinite(q[i, j]) and math.isfinite(dq[i, j]) and math.isfinite(u_ref[i, j])):
+                return i
+    return -1
+
+
+@njit(error_model="numpy")
+def arm_batch_tick(cfg, st, work, q, dq, u_ref, res, counts, flags) -> None:
     """:func:`arm_tick` for every env i (rows of st, q, dq, u_ref, shape (N, .)), with the accounting of
-    :meth:`SafetyFilter._record` per env: out (N, 2) the applied torque; certified, intervened (N,) bool;
-    counts (N, 4) int64 (ticks, intervened, uncertified, fallbacks); peaks (N, 2) (peak_torque,
-    peak_command, N m); last (N, 4) (u0, u1, u_ref0, u_ref1) of the env's last tick."""
+    :meth:`SafetyFilter._record` per env. res (N, 8): the applied torque (2), peak_torque, peak_command
+    (N m), the last tick's applied torque (2) and reference (2); counts (N, 4) int64: ticks, intervened,
+    uncertified, fallbacks; flags (2, N) bool: certified, intervened this tick."""
     U0, U1 = cfg[C_U0], cfg[C_U1]
     for i in range(q.shape[0]):
         r0, r1 = u_ref[i, 0], u_ref[i, 1]
         w1, w2 = dq[i, 0], dq[i, 1]
-        u0, u1, cert = arm_tick(cfg, faces, st[i], act, rows, poly, q[i, 0], q[i, 1], w1, w2, r0, r1)
+        u0, u1, cert = arm_tick(cfg, st[i], work, q[i, 0], q[i, 1], w1, w2, r0, r1)
         # _record: clip (peak_command keeps the asked |u_i|), NaN -> brake, counters
-        pc = peaks[i, 1]
+        pc = res[i, 3]
         if u0 != u0 or u1 != u1:
             pc = math.inf
         else:
@@ -467,15 +490,14 @@ def arm_batch_tick(cfg, faces, st, act, rows, poly, q, dq, u_ref, out, certified
             counts[i, 1] += 1
         if not cert:
             counts[i, 2] += 1
-        if peak > peaks[i, 0]:
-            peaks[i, 0] = peak
+        if peak > res[i, 2]:
+            res[i, 2] = peak
         if peak > pc:
             pc = peak
-        peaks[i, 1] = pc
-        out[i, 0], out[i, 1] = a0, a1
-        last[i, 0], last[i, 1], last[i, 2], last[i, 3] = a0, a1, r0, r1
-        certified[i] = cert
-        intervened[i] = changed
+        res[i, 3] = pc
+        res[i, 0], res[i, 1], res[i, 4], res[i, 5], res[i, 6], res[i, 7] = a0, a1, a0, a1, r0, r1
+        flags[0, i] = cert
+        flags[1, i] = changed
 
 
 @njit(error_model="numpy")

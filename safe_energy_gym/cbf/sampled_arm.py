@@ -106,9 +106,9 @@ class _ArmSettings:
         self.box0 = (spec.mass_range[0], spec.mass_range[1], spec.mass_range[0], spec.mass_range[1])
         self._cfg = K.make_cfg(self.l, self.g, self.U, self.dt, self.a_b, self.lam, self.h_smooth, self.eps_d,
                                self.eps_v, self.drift, self.lam_v, self.max_exchange, self.identify,
-                               self.velocity, self.box0)
-        self._faces = np.array(self.faces, dtype=np.float64).reshape(-1, 3)
-        self._act, self._rows, self._poly = K.make_scratch(self.max_exchange)
+                               self.velocity, self.box0, self.faces)
+        self._work = K.make_work(self.max_exchange)
+        self._faces, self._act, self._poly, self._rows = K.work_views(self._cfg, self._work)
         self.guarantee = {
             "certified_config": False,  # see "what is NOT proven" in the module docstring
             "reason": "the arm's within-tick drift margin, identification error margin and braking authority "
@@ -235,8 +235,8 @@ class SampledArmFilter(_ArmSettings, SafetyFilter):
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
         q1, q2, w1, w2 = float(q[0]), float(q[1]), float(dq[0]), float(dq[1])
         if self.backend != "osqp":
-            u0, u1, certified = K.arm_tick(self._cfg, self._faces, self._st, self._act, self._rows, self._poly,
-                                           q1, q2, w1, w2, float(u_ref[0]), float(u_ref[1]))
+            u0, u1, certified = K.arm_tick(self._cfg, self._st, self._work, q1, q2, w1, w2, float(u_ref[0]),
+                                           float(u_ref[1]))
             return self._record(u_ref, (u0, u1), certified, False, dq)
         st = self._st
         K.begin_tick(self._cfg, st, q1, q2, w1, w2, self._rows[:4], self._poly)
@@ -350,38 +350,55 @@ class SampledArmBatchFilter(_ArmSettings, BatchFilter):
         self._init_settings(spec, a_b, lam, h_smooth, eps_d, eps_v, drift, identify, max_exchange, lam_v)
         N = self.n_envs
         self._st = np.zeros((N, K.ST_SIZE))
-        self._out = np.zeros((N, 2))
+        self._flags = np.zeros((2, N), dtype=bool)
+        self.certified, self.intervened = self._flags[0], self._flags[1]  # views: the kernel writes them
         self._new_stats()
         self.reset()
 
     def _new_stats(self) -> None:
         N = self.n_envs
         self._counts = np.zeros((N, 4), dtype=np.int64)  # ticks, intervened, uncertified, fallbacks
-        self._peaks = np.zeros((N, 2))  # peak_torque, peak_command (N m)
-        self._last = np.zeros((N, 4))  # u0, u1, u_ref0, u_ref1
+        # applied torque (2), peak_torque, peak_command (N m), last applied torque (2), last reference (2)
+        res = np.zeros((N, 8))
+        if hasattr(self, "_res"):
+            res[:, :2] = self._res[:, :2]
+        self._res = res
 
     @property
     def mass_box(self) -> np.ndarray:
         """Identified (m1_lo, m1_hi, m2_lo, m2_hi) per env, kg, shape (N, 4) (a copy)."""
         return self._st[:, K.S_BOX:K.S_BOX + 4].copy()
 
+    @mass_box.setter
+    def mass_box(self, value) -> None:
+        """Set every env's mass box (e.g. known corner masses in tests): array (N, 4), kg."""
+        self._st[:, K.S_BOX:K.S_BOX + 4] = check_batch(value, self.n_envs, 4, "mass_box")
+
     def reset(self, mask=None) -> None:
         K.batch_reset(self._cfg, self._st, self._mask(mask))
 
+    def _inputs(self, x, name):
+        """x as the float64 (N, 2) C array the kernel reads (no copy when it already is one)."""
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self.n_envs, 2) and x.flags.c_contiguous:
+            return x
+        return check_batch(x, self.n_envs, 2, name)
+
     def filter_batch(self, q, dq, u_ref) -> np.ndarray:
-        N = self.n_envs
-        q = check_batch(q, N, 2, "q")
-        dq = check_batch(dq, N, 2, "dq")
-        u_ref = check_batch(u_ref, N, 2, "u_ref")
-        K.arm_batch_tick(self._cfg, self._faces, self._st, self._act, self._rows, self._poly, q, dq, u_ref,
-                         self._out, self.certified, self.intervened, self._counts, self._peaks, self._last)
-        return self._out.copy()
+        """The torques to hold for the tick, (N, 2) N m, for joint angles q (rad), rates dq (rad/s) and
+        reference torques u_ref (N m), each (N, 2); sets ``certified`` and ``intervened`` per env."""
+        q, dq, u_ref = self._inputs(q, "q"), self._inputs(dq, "dq"), self._inputs(u_ref, "u_ref")
+        if K.first_non_finite(q, dq, u_ref) >= 0:
+            for x, name in ((q, "q"), (dq, "dq"), (u_ref, "u_ref")):
+                check_batch(x, self.n_envs, 2, name)  # raises, naming the array, env and joint
+        K.arm_batch_tick(self._cfg, self._st, self._work, q, dq, u_ref, self._res, self._counts, self._flags)
+        return self._res[:, :2].copy()
 
     def pop_stats(self) -> BatchStats:
-        c, p, last = self._counts, self._peaks, self._last
-        st = BatchStats(c[:, 0].copy(), c[:, 1].copy(), c[:, 2].copy(), c[:, 3].copy(), p[:, 0].copy(),
-                        np.maximum(p[:, 0], p[:, 1]), np.where(c[:, :1] > 0, last[:, :2], 0.0),
-                        np.where(c[:, :1] > 0, last[:, 2:], 0.0))
+        c, r = self._counts, self._res
+        ticked = c[:, :1] > 0
+        st = BatchStats(c[:, 0].copy(), c[:, 1].copy(), c[:, 2].copy(), c[:, 3].copy(), r[:, 2].copy(),
+                        np.maximum(r[:, 2], r[:, 3]), np.where(ticked, r[:, 4:6], 0.0),
+                        np.where(ticked, r[:, 6:8], 0.0))
         self._new_stats()
         return st
 
