@@ -147,6 +147,14 @@ class RobotVectorEnv(VectorEnv):
         """The true masses, kg, shape (N, n_masses) (a copy; the simulator's truth)."""
         return self._masses.copy()
 
+    def view(self, i: int) -> EnvView:
+        """A read-only view of env ``i`` with the scalar env's ``model``, ``safety_spec``, ``q``, ``dq``,
+        ``masses``: for code written against one scalar env (e.g. the policies of
+        :mod:`safe_energy_gym.bench.policies`)."""
+        if not 0 <= int(i) < self.num_envs:
+            raise InvalidParameterError(f"view: got env index {i!r}; expected 0 <= i < {self.num_envs}.")
+        return EnvView(self, int(i))
+
     @property
     def torque_filter_batch(self):
         """The installed batched torque filter, or None."""
@@ -399,6 +407,28 @@ class RobotVectorEnv(VectorEnv):
         return f"{type(self).__name__}(num_envs={self.num_envs}, constraint={self.envs[0].constraint_name!r})"
 
 
+class EnvView:
+    """Env ``i`` of a :class:`RobotVectorEnv`, read-only: ``model``, ``safety_spec``, ``u_agent``,
+    ``u_max``, ``ticks_per_step``, and ``q``, ``dq`` (n,) rad, rad/s and ``masses`` kg (copies, current)."""
+
+    def __init__(self, venv: RobotVectorEnv, i: int) -> None:
+        self._venv, self.index = venv, i
+        self.model, self.safety_spec = venv.model, venv.safety_spec
+        self.u_agent, self.u_max, self.ticks_per_step = venv.u_agent, venv.u_max, venv.ticks_per_step
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._venv._q[self.index].copy()
+
+    @property
+    def dq(self) -> np.ndarray:
+        return self._venv._dq[self.index].copy()
+
+    @property
+    def masses(self) -> np.ndarray:
+        return self._venv._masses[self.index].copy()
+
+
 # ---------------------------------------------------------------------------------------------------- robots
 
 
@@ -429,4 +459,4 @@ class ChainReachVectorEnv(RobotVectorEnv):
     TASK_BATCH = staticmethod(K.chain_task_batch)
 
 
-__all__ = ["ArmReachVectorEnv", "ChainReachVectorEnv", "PendulumVectorEnv", "RobotVectorEnv"]
+__all__ = ["ArmReachVectorEnv", "ChainReachVectorEnv", "EnvView", "PendulumVectorEnv", "RobotVectorEnv"]
