@@ -63,8 +63,8 @@ def test_filtered_vector_env_equals_sync_vector_env_of_wrapped_scalar_envs(env_i
     sync = gym.vector.SyncVectorEnv([lambda: gym.make(sid, **kw) for _ in range(n)], autoreset_mode=mode)
     k = 1 if env_id == PEND else 2
     masses = np.array([[0.1] * k, [10.0] * k, [0.1, 10.0][:k] if k == 2 else [0.3], [2.0] * k])
-    o1, i1 = vec.reset(seed=3, options={"mass": masses})
-    o2, i2 = sync.reset(seed=[3 + i for i in range(n)], options=None)  # differs: masses drawn; reset again below
+    o1, _ = vec.reset(seed=3, options={"mass": masses})
+    o2, _ = sync.reset(seed=[3 + i for i in range(n)])  # SyncVectorEnv has no per-env options: reset each below
     for i, env in enumerate(sync.envs):
         o2[i], _ = env.reset(seed=3 + i, options={"mass": masses[i]})
     np.testing.assert_array_equal(o1, o2)
