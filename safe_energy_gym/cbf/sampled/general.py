@@ -414,14 +414,17 @@ class GeneralSampledFilter(SafetyFilter):
         G, h = self._rows(coeffs, faces)
         if not np.all(np.isfinite(h)):
             return False, None
-        u, feasible = project_polyhedron(ur, np.vstack([G, self._box_rows]), np.concatenate([h, self._box_rhs]),
-                                         tol=5e-10)
-        if feasible:
+        with np.errstate(all="ignore"):  # an empty polyhedron may drive the dual iterate to overflow
+            u, feasible = project_polyhedron(ur, np.vstack([G, self._box_rows]), np.concatenate([h, self._box_rhs]),
+                                             tol=5e-10)
+        if feasible and np.all(np.isfinite(u)):
             # the rows were tightened by 2e-9 (normalised): the solver's tolerance and the clip to the box
             # (each <= 5e-10 per unit normal) stay inside that back-off
             u = np.minimum(np.maximum(u, -self.U), self.U)
             feasible = bool(np.all(G @ u <= h + 1.5e-9))
-        return feasible, u
+        else:
+            feasible = False
+        return feasible, (u if np.all(np.isfinite(u)) else None)
 
     def _accel_caps(self, coeffs, u, K: int) -> np.ndarray:
         """Rigorous upper bound per sub-box and joint of |qdd_j(x0, u, s)| over the sub-box (K, n), rad/s^2,
@@ -493,9 +496,14 @@ class GeneralSampledFilter(SafetyFilter):
         last_faces = active
         base = self._accel_caps(coeffs, seed, K)
         if np.all(np.isfinite(base)):
-            caps0 = self.cap_growth * base + self.cap_floor * base.max(axis=1, keepdims=True) + 1e-3
+            # floor: what braking at a_b needs along the weakest face normal (and a share of the largest)
+            cmin = min([float(np.linalg.norm(d[0])) for d in data] + [1.0])
+            floor = np.maximum(self.cap_floor * base.max(axis=1, keepdims=True), 2.0 * self.a_b / max(cmin, 1e-3))
+            caps0 = self.cap_growth * base + floor
             for it in range(self.cap_rounds):
-                caps = caps0 * self.cap_shrink ** (-it)
+                # rounds: the seed's caps, then x4, /4, x16, /16, ... (the best cap is not monotone)
+                e = (it + 1) // 2 * (1 if it % 2 else -1)
+                caps = caps0 * self.cap_shrink ** e
                 feasible, u2, faces = self._capped(ur, qa, dqa, terms, data, part, coeffs, caps)
                 if faces is not None:
                     last_faces = faces
@@ -721,15 +729,18 @@ class GeneralSampledFilter(SafetyFilter):
             },
             "within_tick_drift": {
                 "holds": self.rigorous and self.margins == "rigorous",
-                "why": ("derived from the model's interval enclosures over the tick's reachable state box (M1)-(M3)"
+                "why": ("derived from the model's interval enclosures over the tick's reachable state box: (M1)-(M3) "
+                        "for the whole torque box, else (M4)-(M5) relative to the chosen torque's own acceleration "
+                        "(per-sub-box caps on |qdd(x0)| imposed as Bernstein rows; the reachable box and the change "
+                        "of every face functional bounded from the caps; checked by fine-step simulation in "
+                        "tests/cbf/test_general_drift_bound.py)"
                         if self.rigorous else
                         "margins='rigorous' but the model has no enclose(): the enclosure is ESTIMATED from the "
                         "functions at 2n+1 points of the reachable box (radius doubled)")
                 if self.margins == "rigorous" else
-                (f"ESTIMATED (margins='estimated', the default): L is assumed to change within a tick by at most "
+                (f"ESTIMATED (margins='estimated'): L is assumed to change within a tick by at most "
                  f"kd dtheta |L| + kd dtheta (|c0| + |c| |b|/lambda) with kd = {self.kd} and dtheta the angle "
-                 "moved; the rigorous bound (M3) (margins='rigorous') is 8-40x the brake deceleration at the "
-                 "light corner of the default box (0.1 kg, 1 ms tick), where no torque then qualifies"),
+                 "moved; margins='rigorous' proves it (M3)-(M5) for models with enclose()"),
             },
             "identification": {"holds": True, "why": (
                 "energy balance over each tick (exact under zero-order hold for the conservative part, notes "
