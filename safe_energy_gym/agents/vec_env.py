@@ -150,7 +150,8 @@ class GymnasiumVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._returns = np.zeros(n, dtype=np.float64)
         self._lengths = np.zeros(n, dtype=np.int64)
-        self._tally = {k: np.zeros(n, dtype=np.float64) for k in EPISODE_INFO_KEYS}
+        #: per env: [episode cost, violating ticks, interventions] so far (Python numbers: cheap to update)
+        self._tally: list[list] = [[0.0, 0, 0] for _ in range(n)]
         self._t_start = time.time()
         self._writers: list[ResultsWriter] | None = None
         if monitor_dir is not None:
@@ -188,8 +189,7 @@ class GymnasiumVecEnv(VecEnv):
         self._reset_options()
         self._returns[:] = 0.0
         self._lengths[:] = 0
-        for v in self._tally.values():
-            v[:] = 0.0
+        self._tally = [[0.0, 0, 0] for _ in range(self.num_envs)]
         return _obs_copy(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -239,18 +239,17 @@ class GymnasiumVecEnv(VecEnv):
         """Monitor-equivalent tallies: running episode costs into every info, ``info["episode"]`` at the end."""
         self._returns += rewards
         self._lengths += 1
-        cost, ticks, interventions = (self._tally[k] for k in EPISODE_INFO_KEYS)
-        for i, info in enumerate(infos):
-            cost[i] += float(info.get("cost", 0.0))
-            ticks[i] += int(info.get("violation_ticks", 0))
+        for info, tally in zip(infos, self._tally):
+            tally[0] += float(info.get("cost", 0.0))
+            tally[1] += int(info.get("violation_ticks", 0))
             safety = info.get("safety")
             if isinstance(safety, dict) and safety.get("intervened"):
-                interventions[i] += 1
-            info.setdefault("episode_cost", float(cost[i]))
-            info.setdefault("episode_violation_ticks", int(ticks[i]))
-            info.setdefault("episode_interventions", int(interventions[i]))
-            if not dones[i]:
-                continue
+                tally[2] += 1
+            info.setdefault("episode_cost", tally[0])
+            info.setdefault("episode_violation_ticks", tally[1])
+            info.setdefault("episode_interventions", tally[2])
+        for i in np.flatnonzero(dones).tolist():
+            info = infos[i]
             ep = {"r": round(float(self._returns[i]), 6), "l": int(self._lengths[i]),
                   "t": round(time.time() - self._t_start, 6)}
             for key in self.info_keywords:
@@ -263,8 +262,7 @@ class GymnasiumVecEnv(VecEnv):
             info["episode"] = ep
             self._returns[i] = 0.0
             self._lengths[i] = 0
-            for v in self._tally.values():
-                v[i] = 0.0
+            self._tally[i] = [0.0, 0, 0]
 
     def close(self) -> None:
         if self._writers is not None:
