@@ -78,3 +78,44 @@ def test_general_filter_on_the_arm_box_has_zero_violations():
     assert not [(m, p) for m, p, r in res if r.violated]
     ticks = sum(r.steps for *_, r in res) * 20
     assert f.total_uncertified <= 0.01 * ticks
+
+
+ARM_MASSES = [0.1, (0.1, 10.0), (10.0, 0.12), (0.1, 0.1)]
+
+
+def _arm_run(constraint, label, steps, **fkw):
+    import gymnasium as gym
+
+    from safe_energy_gym import EnergyCBFSafetyWrapper
+    from safe_energy_gym.cbf.sampled import GeneralSampledFilter
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if label == "none":
+            env, f = make_env(ARM, constraint, "none"), None
+        else:
+            env = EnergyCBFSafetyWrapper(gym.make(ARM, constraint=constraint))
+            f = GeneralSampledFilter(env.unwrapped.safety_spec, **fkw)
+            env.filter = f
+            env.unwrapped.set_torque_filter(f)
+    res = [(m, pol, run_episode(env, make_policy(pol), seed=7 * i + j, mass=m, steps=steps))
+           for i, m in enumerate(ARM_MASSES) for j, pol in enumerate(POLICIES)]
+    env.close()
+    return res, f
+
+
+@pytest.mark.parametrize("constraint", ["position", "velocity"])
+def test_general_filter_with_rigorous_margins_keeps_the_arm_safe_and_certifies_its_ticks(constraint):
+    """margins='rigorous' (drift bounds (M3)-(M5) from the arm's interval enclosures, nothing estimated per
+    tick): zero violations at corner, near-corner and light masses, and almost every tick certified."""
+    res, f = _arm_run(constraint, "sampled", 5, margins="rigorous")
+    assert f.guarantee["conditions"]["within_tick_drift"]["holds"]
+    assert not [(m, p, r.h_min) for m, p, r in res if r.violated]
+    ticks = sum(r.steps for *_, r in res) * 20
+    assert f.total_uncertified <= 0.01 * ticks, f"{f.total_uncertified} uncertified ticks of {ticks}"
+
+
+@pytest.mark.parametrize("constraint", ["position", "velocity"])
+def test_same_arm_episodes_violate_without_the_filter(constraint):
+    res, _ = _arm_run(constraint, "none", 25)
+    assert np.mean([r.violated for *_, r in res]) > 0.3
