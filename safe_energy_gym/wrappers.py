@@ -347,6 +347,13 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
 
         self.safety_spec: SafetySpec = base.safety_spec
         self.formulation = canonical_formulation(formulation)
+        if self.formulation == "sampled":
+            # the compiled kernels register themselves (BATCH_KERNELS) when their filter's module is
+            # imported, which resolving the scalar class does: before that, make_batch_filter would fall
+            # back to N scalar filters on a fresh process
+            from .cbf.sampled import sampled_filter_class
+
+            sampled_filter_class(self.safety_spec)
         self.backend = backend
         self.filter = make_batch_filter(self.formulation, self.safety_spec, base.num_envs, backend=backend,
                                         **filter_kwargs)

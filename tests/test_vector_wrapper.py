@@ -181,3 +181,23 @@ def test_scalar_wrapper_behaviour_is_unchanged_by_the_vector_counterpart():
     s = info["safety"]
     assert isinstance(s["intervened"], bool) and isinstance(s["certified"], bool)
     assert isinstance(s["solver"], str) and s["u_agent"].shape == (1,)
+
+
+@pytest.mark.parametrize("bad", [np.inf, np.nan, "shape"])
+def test_a_bad_batch_filter_output_raises_a_clear_error(bad):
+    from safe_energy_gym.errors import InvalidInputError
+
+    class Bad:
+        n_envs = 2
+
+        def reset(self, mask=None):
+            pass
+
+        def filter_batch(self, q, dq, u_ref):
+            return np.zeros((2, 2)) if bad == "shape" else np.full((2, 1), bad)
+
+    env = native(PEND, 2)
+    env.unwrapped.set_torque_filter_batch(Bad())
+    env.reset(seed=0)
+    with pytest.raises(InvalidInputError, match="filter_batch returned"):
+        env.step(np.zeros((2, 1), np.float32))

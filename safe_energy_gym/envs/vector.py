@@ -355,7 +355,7 @@ class RobotVectorEnv(VectorEnv):
             return h_min, viol, sat
         for _ in range(self.ticks_per_step):
             u = np.asarray(bf.filter_batch(self._q, self._dq, u_ref), dtype=np.float64)
-            if u.shape != (N, self._n) or not np.all(np.isfinite(u)):
+            if u.shape != (N, self._n) or not K.all_finite(u):
                 raise InvalidInputError(
                     f"torque filter: filter_batch returned {'shape ' + str(u.shape) if u.shape != (N, self._n) else 'non-finite torques'}; "
                     f"expected finite torques of shape ({N}, {self._n}) (N m)."

@@ -40,6 +40,16 @@ def clip_torque(u: float, umax: float) -> tuple[float, bool]:
     return u, False
 
 
+@njit
+def all_finite(u) -> bool:
+    """True if every entry of the (N, n) array ``u`` is finite."""
+    for i in range(u.shape[0]):
+        for j in range(u.shape[1]):
+            if not math.isfinite(u[i, j]):
+                return False
+    return True
+
+
 # ---------------------------------------------------------------------------------------------------- pendulum
 #: p = [g / L, tick_dt, substeps, position (1.0) or velocity (0.0), theta_lo, theta_hi, v_max, u_max]
 PEND_NP = 8
@@ -514,7 +524,7 @@ def chain_task_batch(q, dq, targets, a, idx, tp, obs, rew, succ):
 
 
 __all__ = [
-    "arm_acc", "arm_h", "arm_run", "arm_run_batch", "chain_acc", "chain_h", "chain_params", "chain_run",
+    "all_finite", "arm_acc", "arm_h", "arm_run", "arm_run_batch", "chain_acc", "chain_h", "chain_params", "chain_run",
     "chain_run_batch", "chain_task", "chain_task_batch", "chain_tip", "clip_torque", "pendulum_h", "pendulum_run",
     "pendulum_run_batch", "pendulum_task", "pendulum_task_batch", "arm_task", "arm_task_batch", "wrap_angle",
 ]
