@@ -88,8 +88,8 @@ class GeneralSampledFilter(SafetyFilter):
 
     formulation = "sampled"
     #: acceleration caps of the rigorous margins (M4): rounds, growth over the seed's own |qdd_j| bound, the
-    #: floor (share of the sub-box's largest seed bound) added to every cap, and the shrink factor per round
-    cap_rounds = 6
+    #: floor (share of the sub-box's largest seed bound) added to every cap, and the factor per round
+    cap_exponents = (0, -1, 1, -2, -3, -4)
     cap_growth = 2.0
     cap_floor = 0.05
     cap_shrink = 4.0
@@ -498,12 +498,12 @@ class GeneralSampledFilter(SafetyFilter):
         if np.all(np.isfinite(base)):
             # floor: what braking at a_b needs along the weakest face normal (and a share of the largest)
             cmin = min([float(np.linalg.norm(d[0])) for d in data] + [1.0])
-            floor = np.maximum(self.cap_floor * base.max(axis=1, keepdims=True), 2.0 * self.a_b / max(cmin, 1e-3))
-            caps0 = self.cap_growth * base + floor
-            for it in range(self.cap_rounds):
-                # rounds: the seed's caps, then x4, /4, x16, /16, ... (the best cap is not monotone)
-                e = (it + 1) // 2 * (1 if it % 2 else -1)
-                caps = caps0 * self.cap_shrink ** e
+            floor = 2.0 * self.a_b / max(cmin, 1e-3)  # rad/s^2: enough to brake at a_b along the weakest normal
+            caps0 = self.cap_growth * base + self.cap_floor * base.max(axis=1, keepdims=True)
+            for e in self.cap_exponents:
+                # rounds: the seed's caps, then /4, x4, /16, /64, /256 (the best cap is not monotone), never
+                # below the floor
+                caps = np.maximum(caps0 * self.cap_shrink ** e, floor)
                 feasible, u2, faces = self._capped(ur, qa, dqa, terms, data, part, coeffs, caps)
                 if faces is not None:
                     last_faces = faces
