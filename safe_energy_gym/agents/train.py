@@ -5,7 +5,11 @@ the whole call and, on ``resume=True``, checked whole before anything is written
 loads the model and the VecNormalize statistics from it, continues the step count and appends to the
 TensorBoard run and the Monitor CSVs. Every constraint violation during training (a step with
 ``info["cost"] > 0`` in any env) is counted; the total is in the returned summary and ``train_summary.json``.
-stable-baselines3 and torch are imported inside the functions.
+With ``n_envs`` > 1 the envs are the id's native vector env (``gym.make_vec(...,
+vectorization_mode="vector_entry_point")``: physics and filter batched over the envs) through
+:class:`~safe_energy_gym.agents.vec_env.GymnasiumVecEnv`, else (one env, an id without a vector entry point, or
+``vec="dummy"``) SB3's DummyVecEnv of scalar envs in Monitors; both write the same folder (one Monitor CSV per
+env, the same TensorBoard tags). stable-baselines3 and torch are imported inside the functions.
 """
 
 from __future__ import annotations
