@@ -37,21 +37,40 @@ construction), full braking T = -sigma U makes the worst-case deceleration >= a_
 not decrease, so (S3) holds for that face. The brake must not break the opposite face: one tick of any
 torque adds at most A dt = (U w_hi + g/L) dt of speed toward it, and the braking distance plus travel,
 A dt^2 + (A dt)^2 / (2 a_b), must fit in half the span (checked at construction: 0.22 rad against
-pi/2 at 1 kHz for U = 200 N m and m in [0.1, 10] kg; it fails at 200 Hz and 50 Hz, where only the
-identified interval keeps the filter feasible in practice). If both faces ever conflict, the filter
+pi/2 at 1 kHz for U = 200 N m and m in [0.1, 10] kg; it fails for the declared range at 200 Hz and
+below, where the identified interval restores it, see below). If both faces ever conflict, the filter
 returns the least-violating torque and reports ``certified=False``. The argument assumes the plant
-follows (59) under zero-order hold (the env's RK4 agrees with a fine reference to ~1e-8 per step).
+follows (59) under zero-order hold (the env's RK4 agrees with a fine reference to ~1e-8 per step at
+1 kHz; at 50 Hz with one RK4 step per tick it departs from (ID) by up to 1.6e-5 of the energies, within
+``ID_REL``; ``physics_substeps`` brings it back).
 
 Velocity limit theta_dot <= v_d: admit T only if v0 + A(T) dt <= v_d - eps_v (v is linear in t under
 the bound, so the whole tick is covered); full braking always satisfies it since U w_lo > g/L.
 
-Online identification (rigorous set membership): over a tick with torque T,
-Delta v = T w dt + (g/L) int sin(theta) dt, and |int sin(theta) - int sin(theta0 + v0 t)| <= abar dt^3/6
-with abar = |T| w_hi + g/L (plus a slack of 1e-9 rad/s + 1e-6 |Delta v| for the plant's own
-integration error; ticks that turn more than 0.02 rad are skipped, as a simulated plant is not
-accurate there). So each tick with |T| large enough yields an interval for w that contains
-the truth; it is intersected with the current one (which therefore only shrinks). a_b is recomputed
-from the new w_lo (it only grows, so h_s only grows: feasibility is kept).
+Online identification (rigorous set membership, exact at any tick rate). With E = theta_dot^2 / 2 +
+(g/L) cos(theta), (59) gives d/dt (E / w) = T theta_dot, so over a tick with T held
+
+    w T (theta1 - theta0) = E1 - E0                                                           (ID)
+
+exactly, from the tick-boundary measurements alone (no integration error, notes section 4; the old
+momentum form needed the in-tick integral of sin(theta) and had to skip ticks that turn more than
+0.02 rad, so at 50 Hz it never learned). Each tick with T (theta1 - theta0) != 0 yields an interval for w
+that contains the truth (slack ``ID_REL`` of the energies for the plant's own integration error); it is
+intersected with the current one (which therefore only shrinks). a_b is recomputed from the new w_lo (it
+only grows, so h_s only grows: feasibility is kept).
+
+Per tick rate (U = 200 N m, m in [0.1, 10] kg; ``filter.guarantee["proven"]`` states it for any spec):
+at 1 kHz and 500 Hz every condition holds for the declared range. At 200-50 Hz the declared range fails
+no_fling (and braking_authority at 100 and 50 Hz) but every condition holds once the mass is identified
+(checked at 25 masses over the range, each known to 5 %); there the filter **probes** (notes section 5):
+while the identified interval does not satisfy the conditions (``filter.proven`` is False), a tick whose
+torque is smaller than the largest admissible torque pushing away from the nearer limit gets that torque
+instead (certified like any other tick, counted as an intervention), which makes the next tick's (ID)
+informative. At 50 Hz the gravity drift over a tick also eats into the braking authority of the heaviest
+mass, so kappa is lowered to the largest value for which braking_authority holds once it is identified
+(0.848; ``guarantee["kappa"]``). Before the interval is proven each certified tick is still proven safe
+for that tick; only recursive feasibility waits for the identification. Below ~40 Hz no_fling fails even
+for an identified mass and the guarantee says so.
 """
 
 from __future__ import annotations
@@ -70,7 +89,7 @@ from .spec import SafetySpec
 
 _tick = K.tick
 _free_ok = K.free_ok
-_FAST, _CERTIFIED, _OUTSIDE = K.FAST, K.SLOW_CERTIFIED, K.SLOW_OUTSIDE
+_FAST, _CERTIFIED, _OUTSIDE, _PROBED = K.FAST, K.SLOW_CERTIFIED, K.SLOW_OUTSIDE, K.PROBED
 
 
 class SampledPendulumFilter(SafetyFilter):
@@ -79,13 +98,15 @@ class SampledPendulumFilter(SafetyFilter):
     spec: the robot (tick_dt s, u_max N m, mass_range kg). kappa in (0, 1): share of the braking
     authority used by the barrier. lam in (0, 1], h_smooth (rad): decay rate of (S3) near the limit and
     the distance over which it rises to 1 (no restriction far from the limit). eps_d (rad), eps_v (rad/s):
-    margins to the limit. identify: narrow the mass interval online.
+    margins to the limit. identify: narrow the mass interval online (energy balance (ID)). probe: while the
+    identified interval does not yet satisfy the guarantee's conditions (low tick rates), replace small
+    torques by a certified probe so that the identification learns (see the module docstring).
     """
 
     formulation = "sampled"
     #: relative slack of the identification for the plant's own integration error (see
     #: :func:`.kernels_pendulum.identify`)
-    ID_REL = 1e-6
+    ID_REL = 1e-4
 
     def __init__(
         self,
@@ -97,6 +118,7 @@ class SampledPendulumFilter(SafetyFilter):
         eps_d: float = 1e-5,
         eps_v: float = 1e-6,
         identify: bool = True,
+        probe: bool = True,
     ) -> None:
         super().__init__(spec, backend)
         if spec.n != 1:
@@ -107,6 +129,7 @@ class SampledPendulumFilter(SafetyFilter):
         self.eps_d = check_real(eps_d, "SampledPendulumFilter.eps_d (rad)", 0.0, 0.1)
         self.eps_v = check_real(eps_v, "SampledPendulumFilter.eps_v (rad/s)", 0.0, 1.0)
         self.identify = check_flag(identify, "SampledPendulumFilter.identify")
+        self.probe = check_flag(probe, "SampledPendulumFilter.probe")
         lam, h_smooth = self.lam, self.h_smooth
         # the largest (S3) target (1 - lam_eff) h0 over h0 (used by free_ticks)
         self._target_max = (1.0 - lam) * (1.0 - lam) * h_smooth / 4.0
@@ -122,13 +145,15 @@ class SampledPendulumFilter(SafetyFilter):
             self.span = self.upper - self.lower
         elif isinstance(c, VelocityLimit):
             self.v_max = float(c.v_max)
+            self.span = 0.0
         self._osqp = None
         self._P = K.settings_vector(
             self.dt, self.U, self.gl, self.eps_d, self.eps_v, lam, h_smooth, self.kappa,
             self.lower if self.position else 0.0, self.upper if self.position else 0.0,
             math.inf if self.position else self.v_max, self.position, self.identify, self._target_max,
-            self.ID_REL)
-        self._S = np.zeros(K.N_STATE)
+            self.ID_REL, self.span, self.probe)
+        self._P[K.KAPPA] = self._effective_kappa()
+        self._S = np.zeros((1, K.N_STATE))
         self.reset()
         self.guarantee = self._check_guarantee()
         self._check_guarantee_config()
@@ -138,20 +163,42 @@ class SampledPendulumFilter(SafetyFilter):
         """a_b (rad/s^2): kappa (U w_lo - g/L), or 0 if the actuator cannot out-brake gravity."""
         return K.braking(self._P, float(w_lo))
 
-    def _check_guarantee(self) -> dict:
-        """Check the conditions of the recursive-feasibility argument for the declared interval."""
+    def _identified_interval(self, w: float) -> tuple[float, float]:
+        """The interval of w (1/kg) once w is identified to 5 % (within the declared interval)."""
         w_lo, w_hi = self.w_range0
-        dt = self.dt
-        k = 0.5 * self.gl * w_hi * dt * dt
-        a_b = self._braking(w_lo, w_hi)
-        v_cap = math.sqrt(2.0 * a_b * self.span) if self.position else 0.0
-        e_max = self.gl * (v_cap * dt + 0.5 * (self.U * w_hi + self.gl) * dt * dt)
-        # braking for one limit must not break the other: one tick of any torque gives at most
-        # A dt of speed toward the opposite limit, whose braking distance plus the tick's travel must
-        # fit in half the span (the opposite limit is at least that far when this one needs braking)
-        a_dt = (self.U * w_hi + self.gl) * dt
-        fling = a_dt * dt + a_dt * a_dt / (2.0 * a_b) if a_b > 0.0 else math.inf
-        brake = self.U * (w_lo - k) - self.gl - e_max  # worst-case deceleration of full braking
+        return max(w_lo, w / 1.05), min(w_hi, 1.05 * w)
+
+    def _heavy_interval(self) -> tuple[float, float]:
+        """The interval of w (1/kg) once the heaviest declared mass is identified to 5 %."""
+        return self._identified_interval(self.w_range0[0])
+
+    def _effective_kappa(self) -> float:
+        """kappa, or the largest value below it for which braking_authority holds once the heaviest mass is
+        identified (:meth:`_heavy_interval`): only at low tick rates (e.g. 50 Hz), where the gravity drift
+        over a tick eats into the braking authority. Bisection on :func:`.kernels_pendulum.guarantee_values`
+        (brake - a_b decreases with kappa)."""
+        P = self._P.copy()
+
+        def margin(kappa):
+            P[K.KAPPA] = kappa
+            _, _, a_b, _, brake, _ = K.guarantee_values(P, *self._heavy_interval())
+            return brake - a_b
+
+        if not self.position or margin(self.kappa) >= 0.0 or margin(1e-6 * self.kappa) < 0.0:
+            return self.kappa
+        lo, hi = 1e-6 * self.kappa, self.kappa
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if margin(mid) >= 0.0 else (lo, mid)
+        return lo
+
+    def interval_conditions(self, w_lo: float | None = None, w_hi: float | None = None) -> dict:
+        """The recursive-feasibility conditions for the interval [w_lo, w_hi] of w = 1/m (1/kg; default: the
+        one identified now): {name: {"holds", "value", "bound", "why"}} (see
+        :func:`.kernels_pendulum.guarantee_values`)."""
+        w_lo = self.w_lo if w_lo is None else float(w_lo)
+        w_hi = self.w_hi if w_hi is None else float(w_hi)
+        _, k, a_b, e_max, brake, fling = K.guarantee_values(self._P, w_lo, w_hi)
         conds = {
             "torque_monotone": (w_lo > k, w_lo, k, "w_lo > g w_hi dt^2 / 2 (1/kg): the face acceleration bound grows "
                                 "with the torque"),
@@ -166,99 +213,145 @@ class SampledPendulumFilter(SafetyFilter):
         else:
             conds["braking_authority"] = (brake > 0.0, brake, 0.0, "U (w_lo - g w_hi dt^2/2) - g/L - e_max > 0 (rad/s^2): "
                                           "full braking decelerates every mass")
-        conditions = {}
-        failing = []
-        for name, (holds, value, bound, why) in conds.items():
-            holds = bool(holds)
-            conditions[name] = {"holds": holds, "value": value, "bound": bound, "why": why}
-            if not holds:
-                failing.append(f"{name} fails ({why}; got {value:.4g}, bound {bound:.4g})")
+        return {name: {"holds": bool(h), "value": v, "bound": bd, "why": why} for name, (h, v, bd, why) in conds.items()}
+
+    @staticmethod
+    def _failing(conditions: dict) -> list[str]:
+        return [f"{name} fails ({c['why']}; got {c['value']:.4g}, bound {c['bound']:.4g})"
+                for name, c in conditions.items() if not c["holds"]]
+
+    @property
+    def proven(self) -> bool:
+        """True when the conditions of the guarantee hold for the interval identified now: from here on
+        every tick from the invariant set has an admissible (certified) torque."""
+        return bool(self._S[0, K.PROVEN])
+
+    def _check_guarantee(self) -> dict:
+        """Check the conditions of the recursive-feasibility argument for the declared interval, and for
+        the identified intervals of the heaviest and lightest masses (what holds once identified)."""
+        w_lo, w_hi = self.w_range0
+        dt = self.dt
+        conditions = self.interval_conditions(w_lo, w_hi)
+        failing = self._failing(conditions)
         ok = not failing
-        reason = "; ".join(failing) if failing else "every condition holds"
+        # once identified: 25 masses log-spaced over the declared range, each known to 5 %
+        grid = np.exp(np.linspace(math.log(w_lo), math.log(w_hi), 25))
+        after_by_mass = {}
+        for w in grid:
+            fails = self._failing(self.interval_conditions(*self._identified_interval(float(w))))
+            if fails:
+                after_by_mass[1.0 / float(w)] = fails
+        heavy = self.interval_conditions(*self._heavy_interval())
+        light = self.interval_conditions(*self._identified_interval(w_hi))
+        after = [f"{m:.3g} kg: {f[0]}" for m, f in after_by_mass.items()]
+        if ok:
+            proven = (f"at {1.0 / dt:g} Hz every condition holds for the declared mass range: from the initial set "
+                      "every tick has a certified torque (recursive feasibility), whatever the identification learns")
+        elif not after and self.identify and self.probe:
+            proven = (f"at {1.0 / dt:g} Hz the declared mass range fails {', '.join(n for n, c in conditions.items() if not c['holds'])}; "
+                      "the conditions hold once the mass is identified (checked at 25 masses log-spaced over the range, "
+                      "each known to 5 %). "
+                      "The filter probes (certified torques pushing away from the nearer limit) until the identified interval "
+                      "satisfies them (re-checked at each narrowing: filter.proven); from then on recursive feasibility is "
+                      "proven. Before that each certified tick is proven safe for that tick only: a later tick may have no "
+                      "admissible torque (then it is counted uncertified)")
+        else:
+            why = "; ".join(after[:3]) + (f"; and {len(after) - 3} more masses" if len(after) > 3 else "")
+            proven = (f"at {1.0 / dt:g} Hz recursive feasibility is not proven, even once the mass is identified"
+                      + (f" ({why})" if why else " (identification or probing is off)")
+                      + "; each certified tick is still proven safe for that tick")
+        a_b = self._braking(w_lo, w_hi)
         return {
             "certified_config": bool(ok),
-            "reason": (f"tick_dt={dt:g} s, u_max={self.U:g} N m, mass_range={self.spec.mass_range}: " + reason
+            "reason": (f"tick_dt={dt:g} s, u_max={self.U:g} N m, mass_range={self.spec.mass_range}: "
+                       + ("; ".join(failing) if failing else "every condition holds")
                        + ("" if ok else ". Raise tick_hz or u_max, or narrow mass_range.")),
             "conditions": conditions,
+            "identified_conditions": {"heaviest": heavy, "lightest": light},
+            "proven": proven,
+            "probing": bool(not ok and self.identify and self.probe),
+            "kappa": self._P[K.KAPPA],
             "a_b": a_b,
             "tick_dt": dt,
             "u_max": self.U,
             "mass_range": self.spec.mass_range,
-            "opposite_limit_fling_rad": fling if self.position else 0.0,
+            "opposite_limit_fling_rad": K.guarantee_values(self._P, w_lo, w_hi)[5] if self.position else 0.0,
             "initial_set": (
                 "|v toward each limit| <= sqrt(2 a_b (d - eps_d))" if self.position else "theta_dot <= v_d - eps_v"
             ),
+            "identification": (f"energy balance (ID), exact under zero-order hold; slack {self.ID_REL:g} of the "
+                               "energies for the plant's own integration error"),
             "assumptions": "the plant follows (59) under zero-order hold, mass in mass_range, no disturbance",
         }
 
     def reset(self) -> None:
         self._reset_solvers()
-        K.reset_state(self._P, self._S, *self.w_range0)
+        K.reset_state(self._P, self._S, 0, *self.w_range0)
 
     # ---- the per-env state (kept in self._S for the compiled kernel; read here for tests and users)
     @property
     def w_lo(self) -> float:
         """Lower end of the identified interval of w = 1/m (1/kg)."""
-        return float(self._S[K.W_LO])
+        return float(self._S[0, K.W_LO])
 
     @property
     def w_hi(self) -> float:
         """Upper end of the identified interval of w = 1/m (1/kg)."""
-        return float(self._S[K.W_HI])
+        return float(self._S[0, K.W_HI])
 
     @property
     def a_b(self) -> float:
         """The braking deceleration a_b of (S1) for the current interval (rad/s^2)."""
-        return float(self._S[K.A_B])
+        return float(self._S[0, K.A_B])
 
     @property
     def _prev(self):
         """(theta, theta_dot, T) of the last tick, or None (the identification restarts)."""
-        S = self._S
+        S = self._S[0]
         return (float(S[K.PREV_TH]), float(S[K.PREV_OM]), float(S[K.PREV_T])) if S[K.HAS_PREV] else None
 
     def _set_interval(self, w_lo: float, w_hi: float) -> None:
         """Adopt [w_lo, w_hi] (1/kg) and the constants of the fast path that depend on it."""
-        K.set_interval(self._P, self._S, float(w_lo), float(w_hi))
+        K.set_interval(self._P, self._S, 0, float(w_lo), float(w_hi))
 
     # ---- thin wrappers of the compiled functions (tests check them one by one)
     def _identify(self, th: float, om: float) -> None:
-        K.identify(self._P, self._S, float(th), float(om))
+        K.identify(self._P, self._S, 0, float(th), float(om))
 
     def _accel_bound_inv(self, a_star: float, sig_sin: float, om0: float) -> float:
         """Largest sigma*T (N m) whose worst-case face acceleration A(T) of (S2) is <= a_star."""
-        return K.accel_bound_inv(self._P, self._S, float(a_star), float(sig_sin), float(om0))
+        return K.accel_bound_inv(self._P, self._S, 0, float(a_star), float(sig_sin), float(om0))
 
     def _accel(self, t_f: float, sig_sin: float, om0: float) -> float:
         """A(T_f) of (S2): the worst-case face acceleration (rad/s^2) under sigma*T = t_f (N m)."""
-        return K.accel(self._P, self._S, float(t_f), float(sig_sin), float(om0))
+        return K.accel(self._P, self._S, 0, float(t_f), float(sig_sin), float(om0))
 
     def _face_a_star(self, d0: float, v0: float) -> float:
         """Largest worst-case face acceleration A (rad/s^2) satisfying (S3) (i) and (ii)."""
-        return K.face_a_star(self._P, self._S, float(d0), float(v0))
+        return K.face_a_star(self._P, self._S, 0, float(d0), float(v0))
 
     def _interval(self, th: float, om: float) -> tuple[float, float]:
         """Admissible torque interval [T_lo, T_hi] (N m) before the actuator box."""
-        return K.interval(self._P, self._S, float(th), float(om))
+        return K.interval(self._P, self._S, 0, float(th), float(om))
 
     def _inside(self, th: float, om: float) -> bool:
         """True if (theta, theta_dot) lies in the set the filter keeps invariant: h_s >= 0 of (S1) for
         both faces (position), theta_dot <= v_d - eps_v (velocity)."""
-        return bool(K.inside(self._P, self._S, float(th), float(om)))
+        return bool(K.inside(self._P, self._S, 0, float(th), float(om)))
 
     def _violation(self, t: float, th: float, om: float) -> float:
         """Exact worst-case violation (rad/s^2) of the tick conditions by torque t: max over the limits of
         A_f(t) - A*_f, A_f of (S2) over the whole mass interval and tick (<= 0: admissible)."""
-        return K.violation(self._P, self._S, float(t), float(th), float(om))
+        return K.violation(self._P, self._S, 0, float(t), float(th), float(om))
 
     def _least_violating(self, th: float, om: float, t_ref: float, t_lo: float, t_hi: float) -> float:
         """When no torque is admissible: the candidate with the least :meth:`_violation`."""
-        return K.least_violating(self._P, self._S, float(th), float(om), float(t_ref), float(t_lo), float(t_hi))
+        return K.least_violating(self._P, self._S, 0, float(th), float(om), float(t_ref), float(t_lo), float(t_hi))
 
     # ---- the tick
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
         th, om, t_ref = float(q[0]), float(dq[0]), float(u_ref[0])
-        t, code = _tick(self._P, self._S, th, om, t_ref)
+        t, code = _tick(self._P, self._S, 0, th, om, t_ref)
         if code == _FAST:  # no torque in the box can bind this tick: the clipped reference, certified
             st = self.stats
             st.ticks += 1
@@ -274,8 +367,8 @@ class SampledPendulumFilter(SafetyFilter):
         if self.backend == "osqp" and (code == _CERTIFIED or code == _OUTSIDE):
             t_lo, t_hi = self._interval(th, om)
             t, fallback = self._solve_osqp(t_ref, max(t_lo, -self.U), min(t_hi, self.U))
-        out = self._record((t_ref,), (t,), code == _CERTIFIED, fallback, (om,))
-        self._S[K.PREV_T] = out[0]
+        out = self._record((t_ref,), (t,), code == _CERTIFIED or code == _PROBED, fallback, (om,))
+        self._S[0, K.PREV_T] = out[0]
         return out
 
     def free_ticks(self, q, dq, u_ref, n: int) -> int:
@@ -289,7 +382,7 @@ class SampledPendulumFilter(SafetyFilter):
         (1 - lam)^2 h_smooth / 4), every torque is admissible at every one of those ticks.
         """
         t_ref = u_ref[0]
-        if not _free_ok(self._P, self._S, float(q[0]), float(dq[0]), int(n)):
+        if not _free_ok(self._P, self._S, 0, float(q[0]), float(dq[0]), int(n)):
             return 0
         U = self.U
         t = t_ref if -U <= t_ref <= U else (U if t_ref > U else -U)
@@ -301,7 +394,7 @@ class SampledPendulumFilter(SafetyFilter):
         if a > st.peak_torque:
             st.peak_torque = a
         self._last = (u_ref, (t,))
-        self._S[K.HAS_PREV] = 0.0  # identification uses consecutive ticks only: restart after the skipped ones
+        self._S[0, K.HAS_PREV] = 0.0  # identification uses consecutive ticks only: restart after the skipped ones
         return n
 
     def _solve_osqp(self, t_ref: float, lo: float, hi: float) -> tuple[float, bool]:
@@ -344,7 +437,7 @@ class BatchSampledPendulumFilter(BatchFilter):
         self.template = SampledPendulumFilter(spec, backend=backend, **kw)
         self.guarantee = self.template.guarantee
         self._P = self.template._P
-        self._S0 = self.template._S.copy()
+        self._S0 = self.template._S[0].copy()
         self.S = np.tile(self._S0, (self.n_envs, 1))
         self._stats = BatchStats.zeros(self.n_envs, 1)
         self._out = np.empty((self.n_envs, 1))
@@ -389,4 +482,5 @@ def batch_kernel(spec: SafetySpec, n_envs: int, backend: str = "closed-form", **
     return BatchSampledPendulumFilter(spec, n_envs, backend=backend, **kw)
 
 
-BATCH_KERNELS.setdefault("sampled", []).append(batch_kernel)
+if batch_kernel not in BATCH_KERNELS.setdefault("sampled", []):
+    BATCH_KERNELS["sampled"].append(batch_kernel)
