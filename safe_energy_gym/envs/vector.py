@@ -331,7 +331,7 @@ class RobotVectorEnv(VectorEnv):
                 f"np.reshape(a, ({N}, {n}))."
             )
         a = a.astype(np.float64)
-        if not np.all(np.isfinite(a)):
+        if not K.all_finite(a):
             bad = np.argwhere(~np.isfinite(a))[0]
             raise InvalidInputError(
                 f"actions: got NaN or inf at env {bad[0]}, joint {bad[1]}; expected finite values in [-1, 1]. "
@@ -364,6 +364,8 @@ class RobotVectorEnv(VectorEnv):
         return h_min, viol, sat
 
     def _check_finite(self, active: np.ndarray) -> None:
+        if K.all_finite(self._q) and K.all_finite(self._dq):
+            return
         ok = np.isfinite(self._q).all(axis=1) & np.isfinite(self._dq).all(axis=1)
         bad = np.flatnonzero(active & ~ok)
         if bad.size:
@@ -394,6 +396,11 @@ class RobotVectorEnv(VectorEnv):
         if which.size == 0:
             return
         N = self.num_envs
+        if which.size == N and not infos:  # every env stepped: the arrays as they are, all-True masks
+            for key, vals in step_info.items():
+                infos[key] = vals
+                infos["_" + key] = np.ones(N, dtype=bool)
+            return
         rows = np.searchsorted(idx, which)
         for key, vals in step_info.items():
             if key not in infos:
