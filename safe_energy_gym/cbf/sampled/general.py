@@ -451,10 +451,10 @@ class GeneralSampledFilter(SafetyFilter):
         active, _ = self._active(data, marg, float(np.linalg.norm(dqa)))
         F = len(data)
         faces = list(active)
-        if active:
-            for j in range(self.n):
-                for sg in (1.0, -1.0):
-                    faces.append((F + j, sg, 0.0, caps[:, j], None))
+        # the cap rows always: the margins and the skipped faces ("cannot bind") rely on them
+        for j in range(self.n):
+            for sg in (1.0, -1.0):
+                faces.append((F + j, sg, 0.0, caps[:, j], None))
         feasible, u = self._project(ur, coeffs, faces)
         return feasible, u, faces
 
