@@ -267,3 +267,12 @@ def test_render_returns_one_frame_per_env_and_human_mode_is_refused():
     assert len(frames) == 2 and frames[0].shape == (400, 400, 3) and frames[0].dtype == np.uint8
     with pytest.raises(InvalidParameterError, match="human"):
         make_native(PENDULUM_ID, 2, render_mode="human")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_the_single_envs_of_a_vector_env_pass_gymnasium_check_env(env_id):
+    """The scalar envs the vector env resets with (same kwargs) pass Gymnasium's env checker."""
+    from gymnasium.utils.env_checker import check_env
+
+    native = make_native(env_id, 2, constraint="velocity", mass_range=(0.3, 3.0))
+    check_env(native.unwrapped.envs[1], skip_render_check=True)
