@@ -303,3 +303,26 @@ def test_identification_narrows_the_box_keeps_the_truth_and_skips_discarded_tick
         lo, hi = np.array(f.scale_box).T
         assert np.all(lo <= truth * (1 + 1e-9)) and np.all(truth <= hi * (1 + 1e-9))
     assert f.identified_ticks > 0 and np.all(np.array(f.scale_box)[:, 1] / np.array(f.scale_box)[:, 0] < 100.0)
+
+
+def test_rigorous_margins_never_certify_a_tick_that_leaves_the_barrier_set_at_the_light_arm():
+    """Regression (a 180-step bang-bang arm episode at 0.1/0.1 kg): with the identified box ~[0.1, 0.10002]^2 and
+    u_ref = (-400, -400), a certified tick must keep every face's budget h_s >= 0 at the tick end for every corner
+    of the box (fine-step RK4); a tick certified as 'free' once accelerated past the barrier (h_s 0.28 -> -2.5)."""
+    arm_box = PositionLimits((-0.4, 0.8), (0.4, 1.6))
+    model = TwoLinkArm()
+    f = GeneralSampledFilter(SafetySpec(model, arm_box, (0.1, 10.0), 1e-3, (1e3, 1e3)), margins="rigorous",
+                             identify=False, a_b=6.560819002656115)  # the episode's estimated a_b
+    lo, hi = np.array([0.1, 0.1]), np.array([0.100021022113362, 0.10001943558048491])
+    f._set_box(lo, hi)
+    q, dq = np.array([1.3501788815900204, -0.8013516734231749]), np.array([-1.2055633639138668, -0.8858452618725465])
+    unc = f.total_uncertified
+    u = np.array(f.filter_tick(q.tolist(), dq.tolist(), [-400.0, -400.0]))
+    assert f.total_uncertified == unc  # certified
+    for s in itertools.product(*zip(lo, hi, strict=True)):
+        d_min, x = _fine_tick(model, q, dq, u, np.array(s), 1e-3, arm_box)
+        assert d_min > 0.0
+        p1, v1 = model.task_point(x[:2]), model.task_jacobian(x[:2]) @ x[2:]
+        for _kind, k, _j, sig, bound in f.faces:
+            dd, vv = sig * (bound - p1[k]), sig * v1[k]
+            assert dd - f.eps_d - max(vv, 0.0) ** 2 / (2 * f.a_b) >= 0.0
