@@ -1,8 +1,16 @@
-"""``bench filter``: cost of one safety-filter call / one MFQP solve, closed form vs OSQP, and a batched variant.
+"""``bench filter``: cost of one safety-filter call / one MFQP solve, closed form vs OSQP, and batched variants.
 
 Every figure is the median over repeats (``timeit``) of the mean time per call over a fixed set of random
 states inside the safe set (masses play no role: the filter never sees them). Units: microseconds per call
 (per problem for the batched variant).
+
+The default filter per model (``filter.default.<model>.p50`` / ``.p99``): the distribution over chunks of
+calls of the mean time per call, so p99 shows the slow ticks (OSQP-free closed form, identification off on
+random states). The batched default filter (``filter.default.<model>.batch-N<N>.per-env-tick``): one
+``make_batch_filter("sampled", spec, N).filter_batch`` call over N envs divided by N (the registered compiled
+kernel where there is one, else N scalar filters in turn), p50 and p99 over repeats, at N = 1, 64, 1024 (or
+``n_envs``). Import and first-call (compile or cache load) times of the pendulum's compiled filter are
+measured in a fresh interpreter (``filter.default.pendulum.import_s`` / ``.first_call_s``).
 """
 
 from __future__ import annotations
@@ -135,11 +143,13 @@ def _batch_record(name, spec, bounds, c, rng, repeats):
 
 
 def run(quick: bool = False, n_envs=None) -> list[dict]:
-    if n_envs is not None:  # being built (issue 13)
-        from ..errors import InvalidParameterError
+    """Records {"name", "value", "unit", "context"} (unit "us/call"); ``n_envs``: the batch sizes of the
+    batched default filter (default 1, 64, 1024; quick: 1, 64)."""
+    from ..errors import InvalidParameterError
 
-        raise InvalidParameterError("--n-envs: not available yet for this benchmark part.")
-    """Records {"name", "value", "unit", "context"} (unit "us/call")."""
+    sizes = ((1, 64) if quick else (1, 64, 1024)) if n_envs is None else tuple(n_envs)
+    if not sizes or any(isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1 for n in sizes):
+        raise InvalidParameterError(f"n_envs: got {n_envs!r}; expected positive integers, e.g. 1,64,1024.")
     rng = np.random.default_rng(0)
     n_states = 100 if quick else 400
     repeats = 3 if quick else 7
@@ -185,7 +195,155 @@ def run(quick: bool = False, n_envs=None) -> list[dict]:
             })
     records += _sampled_in_episode_records(quick, repeats)
     records += _general_records(quick, repeats)
+    records += _default_filter_records(quick, sizes)
     return records
+
+
+def _default_specs() -> dict:
+    """The spec of each bundled env's default configuration (position / box constraint), by model name."""
+    import gymnasium as gym
+
+    from .episodes import ENV_IDS
+
+    out = {}
+    for name, env_id in zip(("pendulum", "arm", "chain"), ENV_IDS, strict=True):
+        env = gym.make(env_id, constraint="position")
+        out[name] = env.unwrapped.safety_spec
+        env.close()
+    return out
+
+
+def _inside_items(rng, spec, n_states: int) -> list:
+    """Random (q, dq, u_ref) lists with the state strictly inside every limit of ``spec`` (rejection
+    sampling over the joint box / ranges the bundled envs use)."""
+    from ..cbf.constraints import JointLimits
+
+    model = spec.model
+    cons = spec.constraints
+    joint = [c for c in cons if isinstance(c, JointLimits)]
+    lo = np.array(joint[0].lower) if joint else np.full(model.n, -math.pi)
+    hi = np.array(joint[0].upper) if joint else np.full(model.n, math.pi)
+    if model.n == 1:
+        lo, hi = np.array([-1.5]), np.array([1.5])
+    u_max = np.asarray(spec.u_max)
+    items = []
+    while len(items) < n_states:
+        q = rng.uniform(lo, hi)
+        ok = True
+        for c in cons:
+            if isinstance(c, PositionLimits):
+                p = model.task_point(q)
+                ok = ok and bool(np.all(np.asarray(p) > np.asarray(c.lower)) and np.all(np.asarray(p) < np.asarray(c.upper)))
+        if not ok:
+            continue
+        # speeds: log-uniform 0.01-3 rad/s (pendulum, arm); up to ~1 rad/s per joint for longer chains
+        speed = math.exp(rng.uniform(math.log(1e-2), math.log(3.0))) if model.n <= 2 else rng.uniform(0.0, 1.0)
+        dq = rng.normal(size=model.n) * speed
+        items.append((q.tolist(), dq.tolist(), (rng.uniform(-1.5, 1.5, model.n) * u_max).tolist()))
+    return items
+
+
+def _percentiles_per_call(fn, items, chunk: int, rounds: int) -> tuple[float, float]:
+    """p50 and p99 (us) over chunks of ``chunk`` consecutive calls fn(*item) of the mean time per call."""
+    import time
+
+    n = len(items)
+    for it in items:  # warm-up
+        fn(*it)
+    samples = []
+    clock = time.perf_counter
+    for _ in range(rounds):
+        for s in range(0, n - chunk + 1, chunk):
+            part = items[s:s + chunk]
+            t0 = clock()
+            for it in part:
+                fn(*it)
+            samples.append((clock() - t0) / chunk * 1e6)
+    return float(np.percentile(samples, 50)), float(np.percentile(samples, 99))
+
+
+def _first_call_seconds() -> tuple[float, float]:
+    """(import safe_energy_gym, first SampledPendulumFilter tick) in seconds, measured in a fresh interpreter
+    (numba's cache loaded from disk, or compiled when absent)."""
+    import json as _json
+    import subprocess
+    import sys
+
+    code = (
+        "import time, json, math\n"
+        "t0 = time.perf_counter()\n"
+        "import safe_energy_gym\n"
+        "from safe_energy_gym.cbf import SafetySpec, PositionLimits, make_filter\n"
+        "from safe_energy_gym.models import Pendulum\n"
+        "t1 = time.perf_counter()\n"
+        "f = make_filter('sampled', SafetySpec(Pendulum(), PositionLimits((-1.5,), (1.5,)), (0.1, 10.0), 1e-3, (200.0,)))\n"
+        "t2 = time.perf_counter()\n"
+        "f.filter_tick([0.1], [0.2], [1.0])\n"
+        "t3 = time.perf_counter()\n"
+        "print(json.dumps([t1 - t0, t3 - t1]))\n"
+    )
+    try:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+        return tuple(_json.loads(out.stdout.strip().splitlines()[-1]))
+    except (subprocess.SubprocessError, ValueError, IndexError, OSError):
+        return (math.nan, math.nan)
+
+
+def _default_filter_records(quick: bool, sizes) -> list[dict]:
+    """p50/p99 of the default filter per model (scalar), and the batched default filter per env-tick."""
+    import time
+    import warnings
+
+    from ..cbf import make_filter
+    from ..cbf import sampled_pendulum  # noqa: F401  (registers the pendulum's batch kernel)
+    from ..cbf.batch import make_batch_filter
+
+    rng = np.random.default_rng(2)
+    out = []
+    n_states = 200 if quick else 1000
+    rounds = 3 if quick else 10
+    imp, first = _first_call_seconds()
+    ctx_first = "fresh interpreter; numba cache on disk (compiled on the very first run)"
+    out.append({"name": "filter.default.pendulum.import_s", "value": imp, "unit": "s",
+                "context": f"import safe_energy_gym (numba included); {ctx_first}"})
+    out.append({"name": "filter.default.pendulum.first_call_s", "value": first, "unit": "s",
+                "context": f"SampledPendulumFilter construction + first filter_tick; {ctx_first}"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for model, spec in _default_specs().items():
+            chain = model == "chain"
+            items = _inside_items(rng, spec, (30 if quick else 200) if chain else n_states)
+            f = make_filter("sampled", spec, identify=False)
+            chunk = 5 if chain else 20
+            p50, p99 = _percentiles_per_call(f.filter_tick, items, chunk, 1 if chain else rounds)
+            ctx = (f"{type(f).__name__}.filter_tick (the default filter of the env's position/box spec), whole mass box "
+                   f"(no identification), {len(items)} random states inside the limits and u_ref up to 1.5 u_max; "
+                   f"distribution over chunks of {chunk} calls")
+            out.append({"name": f"filter.default.{model}.p50", "value": p50, "unit": "us/call", "context": ctx})
+            out.append({"name": f"filter.default.{model}.p99", "value": p99, "unit": "us/call", "context": ctx})
+            for N in sizes:
+                if chain and quick and N > 1:
+                    continue  # the chain has no compiled batch kernel yet: N scalar filters in turn
+                bf = make_batch_filter("sampled", spec, int(N), identify=False)
+                idx = rng.integers(len(items), size=int(N))
+                q = np.array([items[i][0] for i in idx])
+                dq = np.array([items[i][1] for i in idx])
+                u = np.array([items[i][2] for i in idx])
+                bf.filter_batch(q, dq, u)  # warm-up (compile / cache load)
+                reps = max(3, min(50, int(2000 // N))) if chain else max(5, min(200, int(20000 // N)))
+                if quick:
+                    reps = max(3, reps // 10)
+                ts = []
+                for _ in range(reps):
+                    t0 = time.perf_counter()
+                    bf.filter_batch(q, dq, u)
+                    ts.append((time.perf_counter() - t0) / N * 1e6)
+                ctx = (f"{type(bf).__name__}.filter_batch over N = {N} envs (random states inside the limits), per env and "
+                       f"tick; {reps} repeats")
+                for pct in (50, 99):
+                    out.append({"name": f"filter.default.{model}.batch-N{N}.per-env-tick.p{pct}",
+                                "value": float(np.percentile(ts, pct)), "unit": "us/env-tick", "context": ctx})
+    return out
 
 
 def _general_records(quick: bool, repeats: int) -> list[dict]:

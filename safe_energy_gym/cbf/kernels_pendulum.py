@@ -380,6 +380,15 @@ def tick(P, S, i, th: float, om: float, t_ref: float):
 
 
 @njit
+def all_finite(q, dq, u_ref) -> bool:
+    """True if every entry of the three (N, 1) arrays is finite."""
+    for i in range(q.shape[0]):
+        if not (math.isfinite(q[i, 0]) and math.isfinite(dq[i, 0]) and math.isfinite(u_ref[i, 0])):
+            return False
+    return True
+
+
+@njit
 def filter_batch(P, S, q, dq, u_ref, out, certified, intervened_now, ticks, intervened, uncertified,
                  peak_torque, peak_command, last_u, last_ref) -> None:
     """All N envs' ticks (q, dq, u_ref, out: (N, 1)): :func:`tick`, then env i's tick counted exactly as

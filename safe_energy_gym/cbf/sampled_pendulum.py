@@ -439,31 +439,44 @@ class BatchSampledPendulumFilter(BatchFilter):
         self._P = self.template._P
         self._S0 = self.template._S[0].copy()
         self.S = np.tile(self._S0, (self.n_envs, 1))
+        self._new_stats()
+
+    def _new_stats(self) -> None:
         self._stats = BatchStats.zeros(self.n_envs, 1)
-        self._out = np.empty((self.n_envs, 1))
+        self._last_u = self._stats.last_u[:, 0]  # views the kernel writes into
+        self._last_ref = self._stats.last_ref[:, 0]
 
     def reset(self, mask=None) -> None:
         """Forget the episode (identified interval, previous tick) of the envs where ``mask`` is True."""
         self.S[self._mask(mask)] = self._S0
 
+    def _as_batch(self, x, name: str) -> np.ndarray:
+        """x as a C-contiguous float64 (N, 1) array (:func:`.batch.check_batch` when it is not one already:
+        it converts or raises naming the fix); finiteness is checked by :func:`.kernels_pendulum.all_finite`."""
+        a = np.asarray(x, dtype=np.float64)
+        if a.shape != (self.n_envs, 1) or not a.flags.c_contiguous:
+            return check_batch(x, self.n_envs, 1, name)
+        return a
+
     def filter_batch(self, q, dq, u_ref) -> np.ndarray:
         """Torques (N m, shape (N, 1)) for states q, dq (rad, rad/s) and references u_ref (N m), each (N, 1)."""
-        N = self.n_envs
-        q = check_batch(q, N, 1, "q")
-        dq = check_batch(dq, N, 1, "dq")
-        u_ref = check_batch(u_ref, N, 1, "u_ref")
+        q = self._as_batch(q, "q")
+        dq = self._as_batch(dq, "dq")
+        u_ref = self._as_batch(u_ref, "u_ref")
+        if not K.all_finite(q, dq, u_ref):  # compiled scan (np.isfinite x3 costs ~6 us per call)
+            for a, name in ((q, "q"), (dq, "dq"), (u_ref, "u_ref")):
+                check_batch(a, self.n_envs, 1, name)  # raises, naming the env and the fix
         st = self._stats
-        out = np.empty((N, 1))
+        out = np.empty((self.n_envs, 1))
         K.filter_batch(self._P, self.S, q, dq, u_ref, out, self.certified, self.intervened, st.ticks,
-                       st.intervened, st.uncertified, st.peak_torque, st.peak_command, st.last_u[:, 0],
-                       st.last_ref[:, 0])
+                       st.intervened, st.uncertified, st.peak_torque, st.peak_command, self._last_u, self._last_ref)
         return out
 
     def pop_stats(self) -> BatchStats:
         """Per-env counters since the last call (as :meth:`SafetyFilter.pop_stats`, env by env)."""
         st = self._stats
         np.maximum(st.peak_command, st.peak_torque, out=st.peak_command)
-        self._stats = BatchStats.zeros(self.n_envs, 1)
+        self._new_stats()
         return st
 
     @property

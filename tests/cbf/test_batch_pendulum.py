@@ -156,6 +156,8 @@ def test_batch_filter_rejects_bad_shapes_and_settings_with_the_fix():
     bf = make_batch_filter("sampled", spec, 3)
     with pytest.raises(Exception, match=r"expected \(3, 1\)"):
         bf.filter_batch(np.zeros((2, 1)), np.zeros((3, 1)), np.zeros((3, 1)))
+    with pytest.raises(Exception, match="non-finite value at env 1"):
+        bf.filter_batch(np.zeros((3, 1)), [[0.0], [math.nan], [0.0]], np.zeros((3, 1)))
     with pytest.raises(Exception, match="kappa"):
         make_batch_filter("sampled", spec, 3, kappa=1.5)
     with pytest.raises(Exception, match="closed-form"):
