@@ -77,8 +77,8 @@ def _bounds_for(f, q, dq, u):
     base = f._accel_caps(coeffs, u, K)
     caps = f.cap_growth * base + f.cap_floor * base.max(axis=1, keepdims=True) + 1e-3
     mu0 = f.part.mu0(D0, Ds)
-    marg = capped_tick_margins(q, dq, terms, f.part.lo, f.part.hi, mu0, np.linalg.norm(caps, axis=1), f.dt, f._enclose)
-    drift = np.array([marg.face_drift(float(np.linalg.norm(c)), k) for c, _c0, _a, _h, k in data])
+    marg = capped_tick_margins(q, dq, terms, f.part.lo, f.part.hi, caps, f.dt, f._enclose)
+    drift = np.array([marg.face_drift(float(np.linalg.norm(c)), k, c) for c, _c0, _a, _h, k in data])
     box = tick_margins(q, dq, terms, f.part.lo, f.part.hi, mu0, f.u_norm, f.dt, f._enclose)
     box_drift = np.array([box.face_drift(float(np.linalg.norm(c)), k) for c, _c0, _a, _h, k in data])
     return marg, drift, box_drift, base

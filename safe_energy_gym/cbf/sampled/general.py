@@ -17,7 +17,12 @@ the tick is admissible if (S3) (i) d(t) >= eps_d on the tick and (ii) h_s(end) >
 (braking.max_face_acceleration gives the largest admissible A = A*). Velocity faces: v + A dt <=
 v + lam_v (v_max - eps_v - v), i.e. A <= lam_v (v_max - eps_v - v) / dt (h_s = v_max - eps_v - v).
 A = max_{s in S} L(u, s; x0) + e, where e bounds the change of L while the state moves during the
-tick (:mod:`.margins`, derived from the model's interval enclosures, (M1)-(M3)).
+tick (:mod:`.margins`, derived from the model's interval enclosures, (M1)-(M3) for the whole torque box).
+With ``margins="rigorous"``, when those leave no admissible torque (the light corner: the torque box's
+accelerations are 1e4 rad/s^2), the filter bounds e relative to the torque's own acceleration
+((M4')-(M5)): per sub-box and joint caps |qdd_j(x0, u, s)| <= Q_Bj become extra Bernstein rows (linear in
+u), and e_B follows from the caps; the caps are tried in rounds around those of a seed torque (the
+projection with the estimated margins).
 
 **Worst case over the scales** (:mod:`.bernstein`): multiplied by det D(s) > 0, "L(u, s) <= A* - e for
 every s" is a polynomial condition in s, affine in u; its Bernstein coefficients on each sub-box of S
@@ -334,7 +339,8 @@ class GeneralSampledFilter(SafetyFilter):
             return tick_margins_estimated(terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm)
         return tick_margins(qa, dqa, terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm, self.dt, self._enclose)
 
-    def _threshold(self, marg, c_norm: float, c0: float, k, speed: float, a_star: float, estimated: bool = False):
+    def _threshold(self, marg, c_norm: float, c0: float, k, speed: float, a_star: float, estimated: bool = False,
+                   c=None):
         """Per sub-box threshold thr_B on max_s L(u, s; x0) so that L stays <= A* over the tick.
 
         ``margins="rigorous"``: thr_B = A* - e_B with e_B of (M3) (whole torque box) or (M5) (torques whose
@@ -347,7 +353,7 @@ class GeneralSampledFilter(SafetyFilter):
         light and heavy corners of a sub-box are not mixed up. Returns (thr (K,), |L(x0)| bound (K,))."""
         S = c_norm * marg.accel_bound0() + abs(c0)
         if not estimated and self.margins == "rigorous":
-            return a_star - marg.face_drift(c_norm, k), S
+            return a_star - marg.face_drift(c_norm, k, c), S
         dth = speed * self.dt + 0.5 * marg.abar * self.dt * self.dt
         kap = np.minimum(self.kd * dth, 0.9)
         e0 = kap * (abs(c0) + c_norm * marg.gbias)
@@ -363,7 +369,7 @@ class GeneralSampledFilter(SafetyFilter):
         ok = bool(marg.ok.all())
         for col, (c, c0, a_star, _h, k) in enumerate(data):
             cn = float(np.linalg.norm(c))
-            thr, S = self._threshold(marg, cn, c0, k, speed, a_star, estimated)
+            thr, S = self._threshold(marg, cn, c0, k, speed, a_star, estimated, c)
             if ok and np.all(S <= thr):
                 continue
             active.append((col, 1.0, c0, thr, k))
@@ -443,9 +449,7 @@ class GeneralSampledFilter(SafetyFilter):
     def _capped(self, ur, qa, dqa, terms, data, part, coeffs, caps):
         """One attempt with per-sub-box, per-joint caps (K, n) on |qdd_j(x0)| (rad/s^2): margins (M4)-(M5),
         face rows with thresholds A* - e_B, cap rows; returns (feasible, u, faces)."""
-        D0, Ds = terms[0], terms[1]
-        cap2 = np.linalg.norm(caps, axis=1)  # (K,) bound of |qdd(x0)|_2
-        marg = capped_tick_margins(qa, dqa, terms, part.lo, part.hi, part.mu0(D0, Ds), cap2, self.dt, self._enclose)
+        marg = capped_tick_margins(qa, dqa, terms, part.lo, part.hi, caps, self.dt, self._enclose)
         if not marg.ok.all():
             return False, None, None
         active, _ = self._active(data, marg, float(np.linalg.norm(dqa)))
@@ -730,10 +734,10 @@ class GeneralSampledFilter(SafetyFilter):
             "within_tick_drift": {
                 "holds": self.rigorous and self.margins == "rigorous",
                 "why": ("derived from the model's interval enclosures over the tick's reachable state box: (M1)-(M3) "
-                        "for the whole torque box, else (M4)-(M5) relative to the chosen torque's own acceleration "
-                        "(per-sub-box caps on |qdd(x0)| imposed as Bernstein rows; the reachable box and the change "
-                        "of every face functional bounded from the caps; checked by fine-step simulation in "
-                        "tests/cbf/test_general_drift_bound.py)"
+                        "for the whole torque box, else (M4')-(M5) relative to the chosen torque's own acceleration "
+                        "(per-sub-box, per-joint caps on |qdd(x0)| imposed as Bernstein rows; the reachable box and "
+                        "the change of every face functional bounded from the caps with a diagonally scaled inertia; "
+                        "checked by fine-step simulation in tests/cbf/test_general_drift_bound.py)"
                         if self.rigorous else
                         "margins='rigorous' but the model has no enclose(): the enclosure is ESTIMATED from the "
                         "functions at 2n+1 points of the reachable box (radius doubled)")

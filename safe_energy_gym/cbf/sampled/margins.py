@@ -17,7 +17,8 @@ the det-scaled face condition (:mod:`.midrad`, :mod:`.general`) so that its rows
 (M3). Rigorous given the enclosures (``model.enclose``). A model without ``enclose`` gets an *estimated*
 enclosure (the functions at 2n + 1 points of X, radius doubled): not a proof, and the filter says so.
 
-**Drift relative to the chosen acceleration** (:func:`capped_tick_margins`). The bound above uses the
+**Drift relative to the chosen acceleration** (:func:`capped_tick_margins`, which uses the diagonally scaled
+form (M4') of the bound below). The bound above uses the
 whole torque box (abar ~ |u_max| / lambda_min), which at a light corner (0.1 kg, 1 ms) is 8-40x the
 braking deceleration. The exact identity (torque held: D(t) qdd(t) + b(t) = u = D(0) qdd(0) + b(0))
 
@@ -97,14 +98,16 @@ class TickMargins:
     about the tick-start values: ``D0`` (n, n), ``D`` (p, n, n), ``b0`` (n,), ``b`` (p, n), ``J`` (k, n),
     ``jd`` (k,)."""
 
-    __slots__ = ("abar", "cap", "dJ", "djd", "gbias", "k", "ok", "radii", "rung", "t_D", "t_b")
+    __slots__ = ("Sinv", "abar", "cap", "dJ", "djd", "gbias", "k", "ok", "radii", "rung", "t_D", "t_b", "tau")
 
     def __init__(self, K: int = 0, k: int = 1) -> None:
         self.ok = np.zeros(K, dtype=bool)
         self.abar = np.full(K, np.inf)
         self.rung = np.zeros(K, dtype=int)
         self.radii = []
-        self.cap = None  # Q2 of (M4) (bound of |qdd(0)|_2 imposed by rows) or None (the whole torque box)
+        self.cap = None  # (K,) bound of |qdd(0)|_2 imposed by rows (M4), or None (the whole torque box)
+        self.tau = None  # (K,) scaled change bound of (M4') (capped margins only)
+        self.Sinv = None  # (K, n) the diagonal scaling of (M4')
         self.k = k
         self.gbias = None
 
@@ -135,15 +138,19 @@ class TickMargins:
             self.dJ[sel] = np.linalg.norm(r["J"], axis=1)
             self.djd[sel] = r["jd"]
 
-    def face_drift(self, c_norm: float, task_axis: int | None) -> np.ndarray:
+    def face_drift(self, c_norm: float, task_axis: int | None, c=None) -> np.ndarray:
         """(M3) / (M5) per sub-box: a bound on |L(x(t)) - L(x0)| over the tick for every scale of the sub-box
-        and every torque of the box (``cap`` None) or every torque whose rows cap |qdd(0)|_2 by ``cap``,
-        for a face with |c(x0)| = c_norm (task_axis None: a joint face, dc = dc0 = 0)."""
+        and every torque of the box (``cap`` None) or every torque whose rows cap |qdd_j(0)| (capped margins,
+        with the face's normal ``c`` (n,) for the scaled term |S^-1 c| tau), for a face with |c(x0)| = c_norm
+        (task_axis None: a joint face, dc = dc0 = 0)."""
         dc = self.dJ[:, task_axis] if task_axis is not None else 0.0
         dc0 = self.djd[:, task_axis] if task_axis is not None else 0.0
-        q0 = self.abar if self.cap is None else self.cap
         with np.errstate(invalid="ignore"):
-            e = dc * self.abar + c_norm * (self.t_b + self.t_D * q0) + dc0
+            if self.tau is not None:
+                ct = np.linalg.norm(self.Sinv * np.abs(np.asarray(c, dtype=float))[None, :], axis=1)
+                e = dc * self.abar + ct * self.tau + dc0
+            else:
+                e = dc * self.abar + c_norm * (self.t_b + self.t_D * self.abar) + dc0
         return np.where(self.ok, e, np.inf)
 
     def accel_bound0(self) -> np.ndarray:
@@ -165,31 +172,52 @@ def _vertices(sub_lo, sub_hi) -> np.ndarray:
     return sub_lo[:, None, :] + corners[None, :, :] * (sub_hi - sub_lo)[:, None, :]  # (K, 2^p, p)
 
 
-def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, cap, dt: float, enclose,
-                        grow: float = 1.25, ladder: float = 2.0, max_iter: int = 8) -> TickMargins:
-    """(M4) per sub-box B = [sub_lo, sub_hi] (K, p) for torques with |qdd(x0, u, s)|_2 <= cap_B (rad/s^2,
-    ``cap`` (K,) or a scalar) for every s of B (the filter adds the rows that impose it).
+def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, caps, dt: float, enclose, grow: float = 1.25,
+                        ladder: float = 2.0, max_iter: int = 8) -> TickMargins:
+    """(M4)-(M5) per sub-box B = [sub_lo, sub_hi] (K, p) for torques with |qdd_j(x0, u, s)| <= caps[B, j]
+    (rad/s^2, ``caps`` (K, n)) for every s of B (the filter adds the rows that impose them).
 
-    Each B gets a reachable box X(a_B) (M1); the a_B live on a geometric ladder (ratio ``ladder``, one
-    enclosure per rung used) and start at ``grow`` x cap_B; B moves up the ladder until
-    Qbar_B = cap_B (1 + t_D,B) + t_b,B <= a_B (then its trajectory stays in X(a_B) for the whole tick, the
-    a priori argument of (M1)) or its lambda bound fails. ``ok``: converged; ``abar`` = Qbar_B bounds
-    |qdd(t)|_2 over the tick. Returns a prepared :class:`TickMargins` with ``cap`` (K,) set."""
+    Diagonal scaling (any fixed positive S_B is exact): D^-1 = S^-1 (S^-1 D S^-1)^-1 S^-1 with S_B =
+    diag(D(x0, s_B))^(1/2) at B's geometric centre, so with R_D(s), r_b(s) the entrywise radii of D and b
+    over the reachable box X (affine in s, from the enclosure),
+
+        qdd(t) - qdd(0) = -S^-1 y,   |y|_2 <= tau_B = max_{v in B's vertices} |S^-1 (R_D(s_v) caps_B + r_b(s_v))|_2 / lam_v,
+        lam_v = lambda_min(S^-1 D(x0, s_v) S^-1) - |S^-1 R_D(s_v) S^-1|_F                                  (M4')
+
+    (numerator convex, lam concave in s: the ratio is quasi-convex and its maximum over B is at a vertex). The
+    scaling removes the spread of D's eigenvalues over the joints (a chain's distal rod), which Weyl's bound
+    on the unscaled D pays for in full. Then |qdd(t)|_2 <= Qbar_B = |caps_B|_2 + tau_B max_j 1/S_j and, for a
+    face L = c^T qdd + c0, |L(t) - L(0)| <= |dc| Qbar_B + |S^-1 c|_2 tau_B + |dc0| (M5). Each B gets a
+    reachable box X(a_B) (M1) with a_B on a geometric ladder (one enclosure per rung used), starting at
+    ``grow`` x |caps_B|_2, moved up until Qbar_B <= a_B (then its trajectory stays in X(a_B) for the whole
+    tick) or lam fails. ``ok``: converged. Returns a :class:`TickMargins` with ``cap``, ``tau``, ``Sinv`` set."""
+    D0, Ds, b0, bs, J, jd = x0_terms
     K = sub_lo.shape[0]
-    k = int(np.asarray(x0_terms[4]).shape[0])
-    cap = np.broadcast_to(np.asarray(cap, dtype=float), (K,)).copy()
-    verts = _vertices(sub_lo, sub_hi)
-    adq = np.abs(dq0)
+    k = int(np.asarray(J).shape[0])
+    caps = np.asarray(caps, dtype=float)
+    cap2 = np.linalg.norm(caps, axis=1)
+    verts = _vertices(sub_lo, sub_hi)  # (K, V, p)
     out = TickMargins(K, k)
-    out.cap = cap
-    good_in = np.isfinite(cap) & (cap >= 0.0) & np.all(np.isfinite(mu0_vertices), axis=1)
-    if not good_in.any():
-        out.prepare(verts, mu0_vertices)
+    out.cap = cap2
+    out.tau = np.full(K, np.inf)
+    out.dJ = np.full((K, k), np.inf)
+    out.djd = np.full((K, k), np.inf)
+    sc = np.sqrt(sub_lo * sub_hi)
+    Dc = D0 + np.tensordot(sc, Ds, axes=(1, 0))  # (K, n, n)
+    diag = np.diagonal(Dc, axis1=1, axis2=2)
+    if not (np.all(np.isfinite(caps)) and np.all(diag > 0.0)):
         return out
-    base = max(float(cap[good_in].min()), 1e-6) * grow
-    rung = np.zeros(K, dtype=int)
-    rung[good_in] = np.maximum(np.ceil(np.log(grow * np.maximum(cap[good_in], 1e-6) / base) / math.log(ladder) - 1e-12), 0)
-    todo = good_in.copy()
+    Sinv = 1.0 / np.sqrt(diag)  # (K, n)
+    out.Sinv = Sinv
+    Dv = D0 + np.einsum("kvp,pij->kvij", verts, Ds)  # (K, V, n, n)
+    Dt = Sinv[:, None, :, None] * Dv * Sinv[:, None, None, :]
+    lam0 = np.linalg.eigvalsh(Dt)[..., 0]
+    lam0 = lam0 - 1e-9 * np.abs(lam0) - 1e-300
+    smax = Sinv.max(axis=1)
+    adq = np.abs(dq0)
+    base = max(float(cap2.min()), 1e-6) * grow
+    rung = np.maximum(np.ceil(np.log(grow * np.maximum(cap2, 1e-6) / base) / math.log(ladder) - 1e-12), 0).astype(int)
+    todo = np.ones(K, dtype=bool)
     cache: dict = {}
     for _ in range(max_iter):
         if not todo.any():
@@ -199,27 +227,32 @@ def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, cap, dt
             a = base * ladder ** int(r)
             if r not in cache:
                 dqr = adq * dt + 0.5 * a * dt * dt
-                E = enclose(q0 - dqr, q0 + dqr, dq0 - a * dt, dq0 + a * dt)
-                cache[r] = _radii(E, x0_terms)
-            trial = TickMargins(K, k)
-            trial.ok = sel.copy()
-            trial.rung = np.zeros(K, dtype=int)
-            trial.radii = [cache[r]]
-            trial.prepare(verts, mu0_vertices)
-            qbar = cap * (1.0 + trial.t_D) + trial.t_b
-            fit = sel & np.isfinite(qbar) & (qbar <= a)
-            dead = sel & ~np.isfinite(qbar)
-            out.ok[fit] = True
-            out.abar[fit] = qbar[fit]
-            out.rung[fit] = len(out.radii)
-            if fit.any():
-                out.radii.append(cache[r])
-            todo &= ~(fit | dead)
-            grow_sel = sel & ~fit & ~dead
-            if grow_sel.any():
-                need = np.log(np.maximum(qbar[grow_sel], a) * grow / base) / math.log(ladder)
-                rung[grow_sel] = np.maximum(rung[grow_sel] + 1, np.ceil(need - 1e-12)).astype(int)
-    out.prepare(verts, mu0_vertices)
+                cache[r] = _radii(enclose(q0 - dqr, q0 + dqr, dq0 - a * dt, dq0 + a * dt), x0_terms)
+            rad = cache[r]
+            idx = np.flatnonzero(sel)
+            V = verts[idx]  # (m, V, p)
+            RD = rad["D0"] + np.einsum("mvp,pij->mvij", V, rad["D"])
+            rb = rad["b0"] + np.einsum("mvp,pi->mvi", V, rad["b"])
+            Si = Sinv[idx]
+            Rt = Si[:, None, :, None] * RD * Si[:, None, None, :]
+            lam = lam0[idx] - np.sqrt((Rt * Rt).sum(axis=(2, 3)))
+            w = Si[:, None, :] * (np.einsum("mvij,mj->mvi", RD, caps[idx]) + rb)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tau = np.where(lam.min(axis=1) > 0.0, (np.linalg.norm(w, axis=2) / np.where(lam > 0.0, lam, 1.0)).max(axis=1), np.inf)
+            qbar = cap2[idx] + tau * smax[idx]
+            fit = np.isfinite(qbar) & (qbar <= a)
+            dead = ~np.isfinite(qbar)
+            f_idx = idx[fit]
+            out.ok[f_idx] = True
+            out.abar[f_idx] = qbar[fit]
+            out.tau[f_idx] = tau[fit]
+            out.dJ[f_idx] = np.linalg.norm(rad["J"], axis=1)
+            out.djd[f_idx] = rad["jd"]
+            todo[idx[fit | dead]] = False
+            g = idx[~fit & ~dead]
+            if g.size:
+                need = np.log(np.maximum(qbar[~fit & ~dead], a) * grow / base) / math.log(ladder)
+                rung[g] = np.maximum(rung[g] + 1, np.ceil(need - 1e-12)).astype(int)
     return out
 
 
