@@ -74,13 +74,20 @@ def _time_alternating(learners: dict, chunks: int, chunk: int) -> tuple[dict, di
     return wall, cpu, steps
 
 
-def run(quick: bool = False, n_envs=None) -> list[dict]:
-    """Records of PPO training throughput with and without the sampled filter (see the module docstring)."""
+def run(quick: bool = False, n_envs=None, envs=None) -> list[dict]:
+    """Records of PPO training throughput with and without the sampled filter (see the module docstring).
+
+    ``envs``: with ``n_envs``, a subset of :data:`ENVS` (default: all)."""
     from ..agents.deps import import_sb3
+    from ..errors import InvalidParameterError
 
     import_sb3(threads=1)
     if n_envs is not None:
-        return [r for n in n_envs for name, env in ENVS.items() for r in _run_vec(quick, int(n), name, env)]
+        names = list(ENVS) if envs is None else list(envs)
+        unknown = [e for e in names if e not in ENVS]
+        if unknown:
+            raise InvalidParameterError(f"bench train envs: got {unknown}; expected a subset of {list(ENVS)}.")
+        return [r for n in n_envs for name in names for r in _run_vec(quick, int(n), name, ENVS[name])]
     chunks, chunk = (2, 1024) if quick else (4, 5120)
     learners = {s: _learner(s, n_envs=4, seed=0) for s in ("energy", "none")}
     wall, cpu, steps = _time_alternating(learners, chunks, chunk)

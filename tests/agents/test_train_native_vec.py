@@ -49,12 +49,12 @@ def _argv(out, *extra):
             "--seed", 0, "--out", out, "--no-progress", *extra]
 
 
-def _monitor_rows(run_dir) -> dict[str, list[dict]]:
+def _monitor_rows(run_dir, env_id: str = "safe_energy_gym/Pendulum-v0") -> dict[str, list[dict]]:
     rows = {}
     for path in sorted((run_dir / "monitor").glob("*.monitor.csv")):
         with open(path) as fh:
             header = json.loads(next(fh).lstrip("#"))
-            assert header["env_id"] == "safe_energy_gym/Pendulum-v0"
+            assert header["env_id"] == env_id
             rows[path.name] = list(csv.DictReader(fh))
     return rows
 
@@ -128,16 +128,7 @@ def test_vec_native_for_an_id_without_one_is_a_one_line_error_before_anything_is
 @pytest.mark.parametrize("safety", ["sampled", "none"])
 def test_train_n_envs_4_uses_the_native_vector_env_by_default(cli, tmp_path, safety):
     """The real native vector env (skipped only while gym.make_vec(..., "vector_entry_point") raises)."""
-    from safe_energy_gym.agents.vec_env import has_vector_entry_point, make_vector_env
-
-    safe_energy_gym.register_envs()
-    env_id = SAFE_PENDULUM if safety != "none" else "safe_energy_gym/Pendulum-v0"
-    if not has_vector_entry_point(env_id):
-        pytest.skip(f"{env_id} has no vector_entry_point yet")
-    try:
-        make_vector_env(env_id, 2).close()
-    except Exception as exc:
-        pytest.skip(f"gym.make_vec({env_id}, vectorization_mode='vector_entry_point') raises: {exc!r}")
+    _native_available_or_skip(SAFE_PENDULUM if safety != "none" else "safe_energy_gym/Pendulum-v0")
     out = tmp_path / safety
     res = cli(*[a if a != "sampled" else safety for a in _argv(out)])
     assert res.rc == 0, res
@@ -157,8 +148,9 @@ def test_bench_train_n_envs_times_native_and_dummy_and_the_filtered_runs_never_v
     from safe_energy_gym.bench.train import run
 
     safe_energy_gym.register_envs()
-    recs = {r["name"]: r["value"] for r in run(quick=True, n_envs=[2])}
-    for env in ("Pendulum-v0", "ArmReach-v0"):
+    recs = {r["name"]: r["value"] for r in run(quick=True, n_envs=[2], envs=["Pendulum-v0"])}
+    assert not [name for name in recs if "ArmReach" in name]
+    for env in ("Pendulum-v0",):  # (the arm's native filtered training: the equality test below)
         base = f"train/{env}/n2"
         assert recs[f"{base}/dummy/steps_per_s_filtered"] > 0 and recs[f"{base}/dummy/steps_per_s_unfiltered"] > 0
         assert recs[f"{base}/dummy_filtered_over_dummy_unfiltered"] > 0
@@ -167,3 +159,50 @@ def test_bench_train_n_envs_times_native_and_dummy_and_the_filtered_runs_never_v
         if has_vector_entry_point(safe_id(f"safe_energy_gym/{env}")):
             assert recs[f"{base}/native/violations_filtered"] == 0
             assert recs[f"{base}/native_filtered_over_dummy_unfiltered"] > 0
+
+
+def _native_available_or_skip(env_id: str) -> None:
+    from safe_energy_gym.agents.vec_env import has_vector_entry_point, make_vector_env
+
+    safe_energy_gym.register_envs()
+    if not has_vector_entry_point(env_id):
+        pytest.skip(f"{env_id} has no vector_entry_point yet")
+    try:
+        make_vector_env(env_id, 2).close()
+    except Exception as exc:  # skip only while it raises (then it is still being built)
+        pytest.skip(f"gym.make_vec({env_id}, vectorization_mode='vector_entry_point') raises: {exc!r}")
+
+
+#: The scalar pendulum env skips the filter for a step it proves free (SampledPendulumFilter.free_ticks, which
+#: also restarts the identification), the native vector env calls the batched filter at every tick: the
+#: identified scale box, hence later filtered torques, differ (by ~3e-3 N m at seed 3), so the runs differ
+#: after the first such step. Strict: remove the mark once the vector env honours free_ticks.
+_FREE_TICKS = pytest.mark.xfail(strict=True, reason="the native pendulum vector env does not honour the scalar "
+                                "filter's free_ticks skip (identification restarts differ)")
+
+
+@pytest.mark.parametrize(("env", "safety"), [("arm", "sampled"), ("pendulum", "none"),
+                                             pytest.param("pendulum", "sampled", marks=_FREE_TICKS)])
+def test_seeded_training_on_the_native_vector_env_equals_the_dummy_vec_env_run(cli, tmp_path, env, safety):
+    """Same seed, same config: the native vector env (batched physics and filter) and DummyVecEnv of scalar envs
+    train the same policy weights, with the same summary (safety counts, h_min, returns) and Monitor episodes."""
+    import zipfile
+
+    env_id = f"safe_energy_gym/{'Pendulum' if env == 'pendulum' else 'ArmReach'}-v0"
+    _native_available_or_skip(env_id if safety == "none" else safe_id(env_id))
+    runs = {}
+    for vec in ("native", "dummy"):
+        out = tmp_path / vec
+        res = cli("train", "--env", env, "--safety", safety, "--timesteps", 64, "--n-envs", 2, "--seed", 3,
+                  "--out", out, "--no-progress", "--vec", vec)
+        assert res.rc == 0, res
+        summary = json.loads((out / "train_summary.json").read_text())
+        assert summary["vec_env"] == vec
+        for key in ("vec_env", "wall_s_this_run", "steps_per_s_this_run"):
+            summary.pop(key)
+        monitor = {name: [{k: v for k, v in row.items() if k != "t"} for row in rows]
+                   for name, rows in _monitor_rows(out, env_id).items()}
+        runs[vec] = (zipfile.ZipFile(out / "model.zip").read("policy.pth"), summary, monitor)
+    assert runs["native"][1] == runs["dummy"][1]
+    assert runs["native"][2] == runs["dummy"][2]
+    assert runs["native"][0] == runs["dummy"][0], "the policy weights differ"
