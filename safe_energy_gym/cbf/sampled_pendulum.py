@@ -265,7 +265,9 @@ class SampledPendulumFilter(SafetyFilter):
             "certified_config": bool(ok),
             "reason": (f"tick_dt={dt:g} s, u_max={self.U:g} N m, mass_range={self.spec.mass_range}: "
                        + ("; ".join(failing) if failing else "every condition holds")
-                       + ("" if ok else ". Raise tick_hz or u_max, or narrow mass_range.")),
+                       + ("" if ok else ". Raise tick_hz or u_max, or narrow mass_range")
+                       + ("" if ok else (" (or keep identify and probe on: they hold once the mass is identified, see "
+                                         "guarantee['proven'])." if not after and self.identify and self.probe else "."))),
             "conditions": conditions,
             "identified_conditions": {"heaviest": heavy, "lightest": light},
             "proven": proven,

@@ -188,3 +188,26 @@ def test_low_rates_probe_until_the_identified_interval_is_proven(rate):
         assert lo <= mass <= hi
         assert f.proven, (mass, f.mass_interval, f.interval_conditions())
         assert f.stats.uncertified == 0
+
+
+@pytest.mark.parametrize("rate", (1000, 100, 50))
+def test_identified_interval_always_holds_the_true_mass_in_env_episodes(rate):
+    """Through the env's own plant (one RK4 step per tick: the coarsest plant, where (ID) is not exact
+    and ``ID_REL`` must cover the difference), after every agent step of adversarial episodes."""
+    from safe_energy_gym.bench.episodes import episode_plan
+
+    for constraint in ("position", "velocity"):
+        env = make_env(PEND, constraint, "none", tick_hz=rate)
+        spec = env.unwrapped.safety_spec
+        for mass, pol, seed in episode_plan(2, list(POLICIES), seed=3):
+            f = make_filter("sampled", spec)
+            env.unwrapped.set_torque_filter(f)
+            p = make_policy(pol)
+            p.reset(np.random.default_rng(seed))
+            env.reset(seed=seed, options={"mass": mass})
+            for _ in range(50):
+                env.step(p(env.unwrapped))
+                lo, hi = f.mass_interval
+                assert lo <= mass <= hi, (rate, constraint, mass, pol, lo, hi)
+            assert f.mass_interval[1] / f.mass_interval[0] < 1.5  # and it learned
+        env.close()
