@@ -137,7 +137,9 @@ def identify(P, S, i, th: float, om: float) -> None:
     in [(dE - e) / W, (dE + e) / W], W = T (theta1 - theta0) (ends swapped when W < 0), with the slack
     e = 1e-12 + ID_REL (|E0| + |E1| + |W| w_hi) for rounding and the plant's own integration error (a
     simulated plant is not exactly (59): the env's RK4 with one step per tick departs from (ID) by up to
-    1.6e-5 of these terms at 50 Hz, 6e-8 at 200 Hz, 1e-10 at 1 kHz). The result is intersected with the
+    1.6e-5 of these terms at 50 Hz, 6e-8 at 200 Hz, 1e-10 at 1 kHz, measured in adversarial episodes, and
+    up to 3e-4 on ticks that turn more than 1.6 rad, which are therefore not used: ticks that turn more
+    than 1 rad, 50 rad/s at 50 Hz, are skipped; (ID) itself holds at any speed). The result is intersected with the
     current interval (which therefore only shrinks); an empty intersection (the measurement left the model,
     e.g. an unmodelled disturbance) keeps the old interval.
     """
@@ -147,8 +149,11 @@ def identify(P, S, i, th: float, om: float) -> None:
     gl = P[GL]
     w_lo = S[i, W_LO]
     w_hi = S[i, W_HI]
-    work = T * (th - th0)  # the actuator's work over the tick per unit w (N m rad)
-    if not abs(work) * w_lo > 1e-12:  # too little excitation to learn anything (also NaN-safe)
+    turn = th - th0
+    if not abs(turn) <= 1.0:  # over 1 rad in one tick the plant's own integrator is not trusted (NaN-safe)
+        return
+    work = T * turn  # the actuator's work over the tick per unit w (N m rad)
+    if not abs(work) * w_lo > 1e-12:  # too little excitation to learn anything
         return
     e0 = 0.5 * om0 * om0 + gl * math.cos(th0)
     e1 = 0.5 * om * om + gl * math.cos(th)
@@ -165,31 +170,34 @@ def identify(P, S, i, th: float, om: float) -> None:
 
 
 @njit
-def accel(P, S, i, t_f: float, sig_sin: float, om0: float) -> float:
-    """A(T_f) of (S2): worst-case face acceleration (rad/s^2) under sigma*T = t_f (N m)."""
-    dt = P[DT]
-    gl = P[GL]
-    w = S[i, W_HI] if t_f >= 0.0 else S[i, W_LO]
-    delta = abs(om0) * dt + 0.5 * (abs(t_f) * S[i, W_HI] + gl) * dt * dt
+def accel_s(dt: float, gl: float, w_lo: float, w_hi: float, t_f: float, sig_sin: float, om0: float) -> float:
+    """A(T_f) of (S2): worst-case face acceleration (rad/s^2) under sigma*T = t_f (N m), for w = 1/m in
+    [w_lo, w_hi] (1/kg), tick dt (s), g/L = gl (rad/s^2). Scalars only."""
+    w = w_hi if t_f >= 0.0 else w_lo
+    delta = abs(om0) * dt + 0.5 * (abs(t_f) * w_hi + gl) * dt * dt
     return t_f * w + gl * _pmin(1.0, sig_sin + delta)
 
 
 @njit
-def accel_bound_inv(P, S, i, a_star: float, sig_sin: float, om0: float) -> float:
+def accel(P, S, i, t_f: float, sig_sin: float, om0: float) -> float:
+    """:func:`accel_s` for env i's interval."""
+    return accel_s(P[DT], P[GL], S[i, W_LO], S[i, W_HI], t_f, sig_sin, om0)
+
+
+@njit
+def accel_bound_inv_s(dt: float, gl: float, w_lo: float, w_hi: float, a_star: float, sig_sin: float,
+                      om0: float) -> float:
     """Largest sigma*T (N m) whose A(T) of (S2) is <= a_star (A is continuous, increasing and piecewise
     linear in T: inverted piece by piece). NaN if a denominator vanishes (torque_monotone fails)."""
     if a_star == -math.inf:
         return -math.inf
-    dt = P[DT]
-    gl = P[GL]
-    w_hi = S[i, W_HI]
     base = sig_sin + abs(om0) * dt + 0.5 * gl * dt * dt
     kk = 0.5 * w_hi * dt * dt
     pos = a_star >= gl * _pmin(1.0, base)
     if pos:
         w, sgn = w_hi, 1.0
     else:
-        w, sgn = S[i, W_LO], -1.0
+        w, sgn = w_lo, -1.0
     den = w + sgn * gl * kk
     if den == 0.0:
         return math.nan
@@ -200,6 +208,12 @@ def accel_bound_inv(P, S, i, a_star: float, sig_sin: float, om0: float) -> float
 
 
 @njit
+def accel_bound_inv(P, S, i, a_star: float, sig_sin: float, om0: float) -> float:
+    """:func:`accel_bound_inv_s` for env i's interval."""
+    return accel_bound_inv_s(P[DT], P[GL], S[i, W_LO], S[i, W_HI], a_star, sig_sin, om0)
+
+
+@njit
 def face_a_star(P, S, i, d0: float, v0: float) -> float:
     """Largest worst-case face acceleration A (rad/s^2) satisfying (S3) (i) and (ii)."""
     return max_face_acceleration(d0, v0, P[DT], S[i, A_B], P[EPS_D], P[LAM], P[H_SMOOTH])
@@ -207,32 +221,48 @@ def face_a_star(P, S, i, d0: float, v0: float) -> float:
 
 @njit
 def interval(P, S, i, th: float, om: float):
-    """Admissible torque interval (T_lo, T_hi) (N m) before the actuator box."""
+    """Admissible torque interval (T_lo, T_hi) (N m) before the actuator box (the arrays are read once;
+    the helpers take scalars)."""
     s = math.sin(th)
+    dt = P[DT]
+    gl = P[GL]
+    w_lo = S[i, W_LO]
+    w_hi = S[i, W_HI]
     if P[POSITION] != 0.0:
-        t_hi = accel_bound_inv(P, S, i, face_a_star(P, S, i, P[UPPER] - th, om), s, om)
-        t_lo = -accel_bound_inv(P, S, i, face_a_star(P, S, i, th - P[LOWER], -om), -s, om)
+        a_b = S[i, A_B]
+        eps = P[EPS_D]
+        lam = P[LAM]
+        h_smooth = P[H_SMOOTH]
+        t_hi = accel_bound_inv_s(dt, gl, w_lo, w_hi, max_face_acceleration(P[UPPER] - th, om, dt, a_b, eps, lam, h_smooth),
+                                 s, om)
+        t_lo = -accel_bound_inv_s(dt, gl, w_lo, w_hi, max_face_acceleration(th - P[LOWER], -om, dt, a_b, eps, lam, h_smooth),
+                                  -s, om)
     else:
-        a_star = (P[V_MAX] - P[EPS_V] - om) / P[DT]
-        t_hi = accel_bound_inv(P, S, i, a_star, s, om)
+        a_star = (P[V_MAX] - P[EPS_V] - om) / dt
+        t_hi = accel_bound_inv_s(dt, gl, w_lo, w_hi, a_star, s, om)
         t_lo = -math.inf
     return t_lo, t_hi
 
 
 @njit
-def inside(P, S, i, th: float, om: float) -> bool:
-    """True if (theta, theta_dot) lies in the invariant set: h_s >= 0 of (S1) for both faces (position),
-    theta_dot <= v_d - eps_v (velocity)."""
-    if P[POSITION] == 0.0:
-        return om <= P[V_MAX] - P[EPS_V]
-    inv = S[i, INV_2AB]
-    eps = P[EPS_D]
-    d = P[UPPER] - th
+def inside_s(position: bool, inv: float, eps: float, upper: float, lower: float, v_max: float, eps_v: float,
+             th: float, om: float) -> bool:
+    """True if (theta, theta_dot) lies in the invariant set: h_s >= 0 of (S1) for both faces (position;
+    inv = 1 / (2 a_b)), theta_dot <= v_d - eps_v (velocity). Scalars only."""
+    if not position:
+        return om <= v_max - eps_v
+    d = upper - th
     if not d - eps - (om * om * inv if om > 0.0 else 0.0) >= 0.0:
         return False
-    d = th - P[LOWER]
+    d = th - lower
     v = -om
     return d - eps - (v * v * inv if v > 0.0 else 0.0) >= 0.0
+
+
+@njit
+def inside(P, S, i, th: float, om: float) -> bool:
+    """:func:`inside_s` for env i."""
+    return inside_s(P[POSITION] != 0.0, S[i, INV_2AB], P[EPS_D], P[UPPER], P[LOWER], P[V_MAX], P[EPS_V], th, om)
 
 
 @njit
@@ -318,7 +348,8 @@ def decide_slow(P, S, i, th: float, om: float, t_ref: float):
     hi = _pmin(t_hi, u)
     if lo <= hi:
         t = _pmin(_pmax(t_ref, lo), hi)
-        return t, (SLOW_CERTIFIED if inside(P, S, i, th, om) else SLOW_OUTSIDE)
+        ok = inside_s(P[POSITION] != 0.0, S[i, INV_2AB], P[EPS_D], P[UPPER], P[LOWER], P[V_MAX], P[EPS_V], th, om)
+        return t, (SLOW_CERTIFIED if ok else SLOW_OUTSIDE)
     return least_violating(P, S, i, th, om, t_ref, t_lo, t_hi), INFEASIBLE
 
 
