@@ -83,28 +83,24 @@ def split_vector_infos(infos: dict[str, Any], num_envs: int) -> list[dict[str, A
     adapter reads them itself).
     """
     out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
-    everyone = range(num_envs)
     for key, value in infos.items():
-        if key.startswith("_") or key in ("final_obs", "final_info"):
+        if key[:1] == "_" or key == "final_obs" or key == "final_info":
             continue
-        mask = infos.get(f"_{key}")
-        if mask is None or (mask := np.asarray(mask)).all():
-            envs: Any = everyone
-        else:
-            envs = np.flatnonzero(mask).tolist()
         if isinstance(value, dict):
-            rows = split_vector_infos(value, num_envs)
-            for i in envs:
-                out[i][key] = rows[i]
+            rows: list = split_vector_infos(value, num_envs)
         elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == num_envs:
             # 1-D: Python scalars (tolist converts in one call); n-D: env i's row of a copy
-            vals = value.tolist() if value.ndim == 1 else list(value.copy())
-            for i in envs:
-                out[i][key] = vals[i]
+            rows = value.tolist() if value.ndim == 1 else list(value.copy())
         else:
-            shared = _to_python(value)
-            for i in envs:
-                out[i][key] = shared
+            rows = [_to_python(value)] * num_envs
+        mask = infos.get("_" + key)
+        if mask is None:
+            for d, row in zip(out, rows):
+                d[key] = row
+        else:
+            for d, m, row in zip(out, mask.tolist() if isinstance(mask, np.ndarray) else mask, rows):
+                if m:
+                    d[key] = row
     return out
 
 
