@@ -420,15 +420,47 @@ def all_finite(q, dq, u_ref) -> bool:
 
 
 @njit
-def filter_batch(P, S, q, dq, u_ref, out, certified, intervened_now, ticks, intervened, uncertified,
+def free_batch(P, S, q, dq, u_ref, n, granted, ticks, intervened, peak_torque, last_u, last_ref) -> None:
+    """Per env, :meth:`~.sampled_pendulum.SampledPendulumFilter.free_ticks`: granted[i] = n if the clipped
+    reference is admissible at each of the next n ticks (:func:`free_ok`; those ticks are counted here and
+    the identification restarts after them), else 0."""
+    u = P[U]
+    for i in range(q.shape[0]):
+        if not free_ok(P, S, i, q[i, 0], dq[i, 0], n):
+            granted[i] = 0
+            continue
+        t_ref = u_ref[i, 0]
+        t = clip_box(t_ref, u)
+        ticks[i] += n
+        if t != t_ref:
+            intervened[i] += n
+        a = t if t >= 0.0 else -t
+        if a > peak_torque[i]:
+            peak_torque[i] = a
+        last_u[i] = t
+        last_ref[i] = t_ref
+        S[i, HAS_PREV] = 0.0
+        granted[i] = n
+
+
+@njit
+def filter_batch(P, S, q, dq, u_ref, active, out, certified, intervened_now, ticks, intervened, uncertified,
                  peak_torque, peak_command, last_u, last_ref) -> None:
     """All N envs' ticks (q, dq, u_ref, out: (N, 1)): :func:`tick`, then env i's tick counted exactly as
-    the scalar filter counts it (its fast path, else :meth:`~.base.SafetyFilter._record`)."""
+    the scalar filter counts it (its fast path, else :meth:`~.base.SafetyFilter._record`). Envs with
+    active[i] False are in a block that :func:`free_batch` granted (already counted): their reference,
+    clipped to the box, passes untouched, as in the scalar env's loop."""
     u = P[U]
     for i in range(q.shape[0]):
         th = q[i, 0]
         om = dq[i, 0]
         t_ref = u_ref[i, 0]
+        if not active[i]:
+            t = clip_box(t_ref, u)
+            out[i, 0] = t
+            certified[i] = True
+            intervened_now[i] = t != t_ref
+            continue
         t, code = tick(P, S, i, th, om, t_ref)
         ticks[i] += 1
         if code == FAST:
@@ -479,5 +511,5 @@ def settings_vector(dt: float, u: float, gl: float, eps_d: float, eps_v: float, 
     return P
 
 
-__all__ = ["decide_slow", "fast_path", "filter_batch", "free_ok", "guarantee_values", "identify", "interval", "probe_torque",
+__all__ = ["decide_slow", "fast_path", "free_batch", "filter_batch", "free_ok", "guarantee_values", "identify", "interval", "probe_torque",
            "reset_state", "set_interval", "settings_vector", "tick"]

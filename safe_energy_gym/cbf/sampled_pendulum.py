@@ -441,6 +441,7 @@ class BatchSampledPendulumFilter(BatchFilter):
         self._P = self.template._P
         self._S0 = self.template._S[0].copy()
         self.S = np.tile(self._S0, (self.n_envs, 1))
+        self._all_active = np.ones(self.n_envs, dtype=bool)
         self._new_stats()
 
     def _new_stats(self) -> None:
@@ -460,19 +461,44 @@ class BatchSampledPendulumFilter(BatchFilter):
             return check_batch(x, self.n_envs, 1, name)
         return a
 
-    def filter_batch(self, q, dq, u_ref) -> np.ndarray:
-        """Torques (N m, shape (N, 1)) for states q, dq (rad, rad/s) and references u_ref (N m), each (N, 1)."""
+    def _checked(self, q, dq, u_ref):
         q = self._as_batch(q, "q")
         dq = self._as_batch(dq, "dq")
         u_ref = self._as_batch(u_ref, "u_ref")
         if not K.all_finite(q, dq, u_ref):  # compiled scan (np.isfinite x3 costs ~6 us per call)
             for a, name in ((q, "q"), (dq, "dq"), (u_ref, "u_ref")):
                 check_batch(a, self.n_envs, 1, name)  # raises, naming the env and the fix
+        return q, dq, u_ref
+
+    def filter_batch(self, q, dq, u_ref, active=None) -> np.ndarray:
+        """Torques (N m, shape (N, 1)) for states q, dq (rad, rad/s) and references u_ref (N m), each (N, 1).
+
+        active (optional, (N,) bool): False for the envs inside a block of ticks granted by
+        :meth:`free_ticks` (their clipped reference passes and nothing is counted again), as the scalar
+        env's actuator loop skips ``filter_tick`` there."""
+        q, dq, u_ref = self._checked(q, dq, u_ref)
+        if active is None:
+            active = self._all_active
+        else:
+            active = np.ascontiguousarray(self._mask(active))
         st = self._stats
         out = np.empty((self.n_envs, 1))
-        K.filter_batch(self._P, self.S, q, dq, u_ref, out, self.certified, self.intervened, st.ticks,
+        K.filter_batch(self._P, self.S, q, dq, u_ref, active, out, self.certified, self.intervened, st.ticks,
                        st.intervened, st.uncertified, st.peak_torque, st.peak_command, self._last_u, self._last_ref)
         return out
+
+    def free_ticks(self, q, dq, u_ref, n: int) -> np.ndarray:
+        """Per env, :meth:`SampledPendulumFilter.free_ticks`: n where the clipped reference is admissible at
+        each of the next n ticks whatever the state does (those ticks are counted now; pass
+        ``active = tick >= granted`` to :meth:`filter_batch` for them), else 0. Shape (N,), int64."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InvalidParameterError(f"free_ticks: got n={n!r}; expected a positive integer (ticks per step).")
+        q, dq, u_ref = self._checked(q, dq, u_ref)
+        st = self._stats
+        granted = np.zeros(self.n_envs, dtype=np.int64)
+        K.free_batch(self._P, self.S, q, dq, u_ref, int(n), granted, st.ticks, st.intervened, st.peak_torque,
+                     self._last_u, self._last_ref)
+        return granted
 
     def pop_stats(self) -> BatchStats:
         """Per-env counters since the last call (as :meth:`SafetyFilter.pop_stats`, env by env)."""

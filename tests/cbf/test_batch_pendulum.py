@@ -177,3 +177,41 @@ def test_reset_mask_forgets_only_the_masked_envs():
     after = bf.mass_intervals
     assert tuple(after[0]) == pytest.approx((0.1, 10.0))
     assert tuple(after[1]) == tuple(before[1])
+
+
+@pytest.mark.parametrize("hz", [1000, 200])
+def test_free_ticks_and_the_active_mask_reproduce_the_scalar_env_loop(hz):
+    """The scalar env asks free_ticks once per agent step and skips filter_tick for the granted ticks; the
+    batch filter's free_ticks + filter_batch(active=tick >= granted) make the same torques, counters and
+    identification, env by env."""
+    spec = _spec(hz, "position")
+    rng = np.random.default_rng(hz)
+    N = 16
+    tps = hz // 50
+    masses = np.exp(rng.uniform(math.log(0.1), math.log(10.0), N))
+    bf = make_batch_filter("sampled", spec, N)
+    scalars = [make_filter("sampled", spec) for _ in range(N)]
+    th, om = rng.uniform(-1.0, 1.0, N), rng.uniform(-0.3, 0.3, N)
+    n_granted = n_filtered = 0
+    for _ in range(40):
+        u = rng.uniform(-150.0, 150.0, N) * (rng.random(N) < 0.7)
+        granted = bf.free_ticks(th[:, None], om[:, None], u[:, None], tps)
+        g = [f.free_ticks([th[i]], [om[i]], (u[i],), tps) for i, f in enumerate(scalars)]
+        assert granted.tolist() == g
+        n_granted += int(np.sum(granted > 0))
+        for k in range(tps):
+            out = bf.filter_batch(th[:, None], om[:, None], u[:, None], active=k >= granted)
+            T = np.empty(N)
+            for i, f in enumerate(scalars):
+                T[i] = f.filter_tick([th[i]], [om[i]], (u[i],))[0] if k >= g[i] else min(max(u[i], -U_MAX), U_MAX)
+                n_filtered += k >= g[i]
+            np.testing.assert_allclose(out[:, 0], T, rtol=EQ_TOL, atol=EQ_TOL)
+            th, om = _advance(th, om, T, masses, spec.tick_dt)
+        bst = bf.pop_stats()
+        for i, f in enumerate(scalars):
+            s = f.pop_stats()
+            assert (bst.ticks[i], bst.intervened[i], bst.uncertified[i]) == (s.ticks, s.intervened, s.uncertified)
+            assert bst.peak_torque[i] == pytest.approx(s.peak_torque, abs=EQ_TOL)
+    np.testing.assert_allclose(bf.S[:, K.W_LO], [f.w_lo for f in scalars], rtol=EQ_TOL)
+    np.testing.assert_allclose(bf.S[:, K.W_HI], [f.w_hi for f in scalars], rtol=EQ_TOL)
+    assert n_granted > 0 and n_filtered > 0  # both branches ran
