@@ -68,7 +68,7 @@ def test_general_filter_on_the_arm_box_has_zero_violations():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         env = EnergyCBFSafetyWrapper(gym.make(ARM, constraint="position"))
-        f = GeneralSampledFilter(env.unwrapped.safety_spec)
+        f = GeneralSampledFilter(env.unwrapped.safety_spec, margins="estimated")  # "auto" (rigorous): below
         env.filter = f
         env.unwrapped.set_torque_filter(f)
     res = []

@@ -79,8 +79,9 @@ class GeneralSampledFilter(SafetyFilter):
 
     backend: "closed-form" or "osqp" (accepted for the common interface; both use the exact dual
     active-set projection of :mod:`.qpn`, so no OSQP fallback is ever counted).
-    margins: "estimated" (default) or "rigorous" (M3, needs ``model.enclose``; at the default box of the
-    bundled envs its reachable-box fixed point fails at the light corner and a_b collapses, see guarantee).
+    margins: "auto" (default: "rigorous" for a model with ``enclose`` and at most 2 scales, e.g. the arm;
+    else "estimated"), "rigorous" ((M3)-(M5) from ``model.enclose``; measured on the 3-link chain: 30-60x
+    slower and more uncertified ticks than "estimated", its enclosures are too loose there) or "estimated".
     identify: energy-based identification (needs ``model.potential_basis``); energy_tol: its assumed
     per-tick relative energy error of the plant.
 
@@ -102,7 +103,7 @@ class GeneralSampledFilter(SafetyFilter):
     def __init__(self, spec: SafetySpec, backend: str = "closed-form", a_b: float | None = None,
                  kappa: float = 0.8, lam: float = 0.05, h_smooth: float = 0.02, eps_d: float = 1e-4,
                  eps_v: float = 1e-4, lam_v: float = 0.2, splits: int | None = None, brake_samples: int = 48,
-                 seed: int = 0, margins: str = "estimated", kd: float = 0.5, identify: bool = True,
+                 seed: int = 0, margins: str = "auto", kd: float = 0.5, identify: bool = True,
                  energy_tol: float = 1e-6) -> None:
         super().__init__(spec, backend)
         from ...models.protocol import REQUIRED, check_model
@@ -115,9 +116,13 @@ class GeneralSampledFilter(SafetyFilter):
         self.eps_d = _check(eps_d, "eps_d", 0.0, math.inf, lo_open=False)
         self.eps_v = _check(eps_v, "eps_v", 0.0, math.inf, lo_open=False)
         self.lam_v = _check(lam_v, "lam_v", 0.0, 1.0)
-        if margins not in ("rigorous", "estimated"):
+        if margins not in ("auto", "rigorous", "estimated"):
             raise InvalidParameterError(
-                f"GeneralSampledFilter.margins: got {margins!r}; expected 'rigorous' or 'estimated'.")
+                f"GeneralSampledFilter.margins: got {margins!r}; expected 'auto', 'rigorous' or 'estimated'.")
+        self.margins_setting = margins
+        if margins == "auto":  # measured choice (README / issue 10 note): rigorous where it is fast and feasible
+            margins = "rigorous" if callable(getattr(spec.model, "enclose", None)) and int(spec.model.n_params) <= 2 \
+                else "estimated"
         self.margins = margins
         self.kd = _check(kd, "kd", 0.0, math.inf)
         self.energy_tol = _check(energy_tol, "energy_tol", 0.0, 1.0, lo_open=False)
@@ -733,7 +738,7 @@ class GeneralSampledFilter(SafetyFilter):
             },
             "within_tick_drift": {
                 "holds": self.rigorous and self.margins == "rigorous",
-                "why": ("derived from the model's interval enclosures over the tick's reachable state box: (M1)-(M3) "
+                "why": (f"margins='auto' chose '{self.margins}'; " if self.margins_setting == "auto" else "") + ("derived from the model's interval enclosures over the tick's reachable state box: (M1)-(M3) "
                         "for the whole torque box, else (M4')-(M5) relative to the chosen torque's own acceleration "
                         "(per-sub-box, per-joint caps on |qdd(x0)| imposed as Bernstein rows; the reachable box and "
                         "the change of every face functional bounded from the caps with a diagonally scaled inertia; "
