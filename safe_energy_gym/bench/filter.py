@@ -294,8 +294,10 @@ def _default_filter_records(quick: bool, sizes) -> list[dict]:
     import time
     import warnings
 
-    from ..cbf import make_filter
-    from ..cbf import sampled_pendulum  # noqa: F401  (registers the pendulum's batch kernel)
+    from ..cbf import (
+        make_filter,
+        sampled_pendulum,  # noqa: F401  (registers the pendulum's batch kernel)
+    )
     from ..cbf.batch import make_batch_filter
 
     rng = np.random.default_rng(2)

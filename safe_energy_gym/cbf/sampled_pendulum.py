@@ -101,6 +101,11 @@ class SampledPendulumFilter(SafetyFilter):
     margins to the limit. identify: narrow the mass interval online (energy balance (ID)). probe: while the
     identified interval does not yet satisfy the guarantee's conditions (low tick rates), replace small
     torques by a certified probe so that the identification learns (see the module docstring).
+
+    After construction: ``guarantee`` (per condition for the declared range and once identified, and
+    ``guarantee["proven"]``: what is proven at this rate), ``guarantee["kappa"]`` (the kappa in use: kappa,
+    or lower where braking_authority needs it), ``mass_interval`` (kg, identified, always holding the true
+    mass), ``proven`` (the conditions hold for it now), ``interval_conditions(w_lo, w_hi)``.
     """
 
     formulation = "sampled"
@@ -198,7 +203,7 @@ class SampledPendulumFilter(SafetyFilter):
         :func:`.kernels_pendulum.guarantee_values`)."""
         w_lo = self.w_lo if w_lo is None else float(w_lo)
         w_hi = self.w_hi if w_hi is None else float(w_hi)
-        _, k, a_b, e_max, brake, fling = K.guarantee_values(self._P, w_lo, w_hi)
+        _, k, a_b, _e_max, brake, fling = K.guarantee_values(self._P, w_lo, w_hi)
         conds = {
             "torque_monotone": (w_lo > k, w_lo, k, "w_lo > g w_hi dt^2 / 2 (1/kg): the face acceleration bound grows "
                                 "with the torque"),

@@ -12,14 +12,13 @@ import math
 
 import numpy as np
 import pytest
+from pendulum_plant import fine_tick
 
 from safe_energy_gym.cbf import PositionLimits, SafetySpec, VelocityLimit, make_filter
 from safe_energy_gym.cbf import kernels_pendulum as K
 from safe_energy_gym.cbf.batch import LoopBatchFilter, make_batch_filter
 from safe_energy_gym.cbf.sampled_pendulum import BatchSampledPendulumFilter
 from safe_energy_gym.models import Pendulum, TwoLinkArm
-
-from pendulum_plant import fine_tick
 
 EQ_TOL = 1e-12
 U_MAX = 200.0

@@ -16,14 +16,14 @@ import warnings
 
 import numpy as np
 import pytest
+from pendulum_plant import fine_tick
 
 import safe_energy_gym  # noqa: F401
 from safe_energy_gym.bench.episodes import make_env, run_episode
 from safe_energy_gym.bench.policies import POLICIES, Policy, make_policy
 from safe_energy_gym.cbf import PositionLimits, SafetySpec, VelocityLimit, make_filter
+from safe_energy_gym.errors import InvalidParameterError
 from safe_energy_gym.models import Pendulum
-
-from pendulum_plant import fine_tick
 
 PEND = "safe_energy_gym/Pendulum-v0"
 RATES = (1000, 500, 200, 100, 50)
@@ -211,3 +211,18 @@ def test_identified_interval_always_holds_the_true_mass_in_env_episodes(rate):
                 assert lo <= mass <= hi, (rate, constraint, mass, pol, lo, hi)
             assert f.mass_interval[1] / f.mass_interval[0] < 1.5  # and it learned
         env.close()
+
+
+def test_without_probing_a_passive_agent_at_50_hz_leaves_ticks_uncertified_and_the_guarantee_says_so():
+    """The probe is what keeps 50 Hz feasible: switched off, the filter meets the first braking with the
+    declared interval (a 10 kg brake flings 0.1 kg past the opposite limit) and cannot certify the tick."""
+    spec = _spec(50, "position")
+    f = make_filter("sampled", spec, probe=False)
+    assert "identification or probing is off" in f.guarantee["proven"]
+    th, om = 0.3, 0.0
+    for _ in range(75):
+        (T,) = f.filter_tick([th], [om], (0.0,))
+        th, om, _, _ = fine_tick(th, om, T, 0.1, spec.tick_dt)
+    assert f.stats.uncertified > 0
+    with pytest.raises(InvalidParameterError, match="probe"):
+        make_filter("sampled", spec, probe=1)
