@@ -32,22 +32,25 @@ worst case is at a corner). The torque is the projection of u_ref onto those row
 any torque in the box (|c| abar + |c0| <= A* - e) are skipped.
 
 **certified** (per tick) = the state is inside the safe set (h_s >= 0 for every face) AND the torque
-satisfies every row AND the margins are rigorous (the model implements ``enclose``) AND the reachable
-box converged. Otherwise the tick is recorded uncertified. With no admissible torque, the fallback is
+satisfies every row AND the reachable box converged. It is a proof when the margins are rigorous
+(``margins="rigorous"``, the model implements ``enclose``; ``"auto"`` picks it for such models with
+<= 2 scales); with ``margins="estimated"`` it rests on the estimated drift margin, and
+``guarantee["conditions"]["within_tick_drift"]`` says so. Otherwise the tick is recorded uncertified. With no admissible torque, the fallback is
 the candidate (agent torque clipped, zero, each face's brake, the projection's last iterate) with the
 smallest rigorous upper bound of the worst-case violation.
 
 **Braking authority a_b.** Default: *estimated* at construction (:meth:`GeneralSampledFilter._estimate_braking`):
 kappa times the smallest, over sampled states of the position set (with speeds up to what the barrier
 allows) and every position face, of the rigorous worst-case deceleration of that face's brake torque
-minus its drift margin. It is a sampled estimate, not a certified lower bound over the region, and it
+minus its (estimated) drift margin. It is a sampled estimate, not a certified lower bound over the region, and it
 treats faces one at a time; so ``guarantee["certified_config"]`` is False and recursive feasibility
 (an admissible torque exists at every tick from the initial set) is *not proven*: it is measured
 (bench safety: uncertified ticks). What is proven, tick by tick: a certified tick keeps the state in the
 safe set until the next tick for every s in the box (assumptions: the plant follows the model under
 zero-order hold; D_i PSD and s >= 0; the enclosures are rigorous).
 
-No identification: the scale box is never narrowed (optional; none is also rigorous).
+Identification (``identify``, default on where the model has ``potential_basis``): the energy balance of
+each tick narrows the scale box (:meth:`GeneralSampledFilter._identify`); off, the box is never narrowed.
 """
 
 from __future__ import annotations
