@@ -65,19 +65,23 @@ def make_safe_vector_env(
     formulation: str = "sampled",
     backend: str = "closed-form",
     filter_kwargs: dict[str, Any] | None = None,
+    batch: str = "auto",
     **env_kwargs: Any,
 ) -> gym.vector.VectorEnv:
     """The native vector env of ``base_id`` (its ``vector_entry_point``, ``num_envs`` envs, ``env_kwargs``)
     with the batched safety filter and the per-env episode-cost tally: the ``vector_entry_point`` of every
     ``Safe...`` id whose base id has one, so ``gym.make_vec("safe_energy_gym/SafePendulum-v0", num_envs=N,
     vectorization_mode="vector_entry_point")`` is N ``gym.make("safe_energy_gym/SafePendulum-v0")``, batched.
-    ``formulation="model-based"`` is the nominal-mass baseline, as for :func:`make_safe_env`."""
+    ``formulation="model-based"`` is the nominal-mass baseline, as for :func:`make_safe_env`; ``batch``:
+    ``"auto"`` (compiled kernel) or ``"loop"`` (N scalar filters), see
+    :class:`~safe_energy_gym.wrappers.VectorEnergyCBFSafetyWrapper`."""
     from .wrappers import VectorEnergyCBFSafetyWrapper, VectorEpisodeCostWrapper
 
     creator = load_env_creator(gym.spec(base_id).vector_entry_point)  # type: ignore[arg-type]
     env: gym.vector.VectorEnv = creator(num_envs=num_envs, **env_kwargs)  # type: ignore[assignment]
     try:
-        safe = VectorEnergyCBFSafetyWrapper(env, backend=backend, formulation=formulation, **dict(filter_kwargs or {}))
+        safe = VectorEnergyCBFSafetyWrapper(env, backend=backend, formulation=formulation, batch=batch,
+                                            **dict(filter_kwargs or {}))
     except Exception:
         env.close()
         raise

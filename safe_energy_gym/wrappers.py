@@ -302,7 +302,12 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
 
     Args: ``env`` (a vector env with ``safety_spec`` and ``set_torque_filter_batch``, e.g.
     ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``), ``backend``,
-    ``formulation`` and ``**filter_kwargs`` as :class:`EnergyCBFSafetyWrapper`.
+    ``formulation`` and ``**filter_kwargs`` as :class:`EnergyCBFSafetyWrapper`; ``batch``: ``"auto"``
+    (default: the compiled kernel where one is registered) or ``"loop"`` (N scalar filters: the scalar
+    wrapper's decisions env by env, including the pendulum filter's tick skip, at the scalar cost). The
+    compiled pendulum kernel has no tick skip (``free_ticks``) yet, so with ``"auto"`` its identification
+    and hence some later torques differ from the scalar env's (both safe); the arm's and the chain's
+    decisions equal the scalar env's either way.
 
     ``info["safety"]`` after every step: the scalar wrapper's keys, each an array over the envs with its
     ``"_key"`` mask (and ``info["_safety"]``), env by env the same meaning: ``intervened`` (N,) bool,
@@ -318,8 +323,14 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
     """
 
     def __init__(self, env: gym.vector.VectorEnv, backend: str = "closed-form", formulation: str = "sampled",
-                 **filter_kwargs: Any) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, backend=backend, formulation=formulation, **filter_kwargs)
+                 batch: str = "auto", **filter_kwargs: Any) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, backend=backend, formulation=formulation, batch=batch,
+                                                 **filter_kwargs)
+        if batch not in ("auto", "loop"):
+            raise InvalidParameterError(
+                f"batch: got {batch!r}; expected 'auto' (a compiled batch kernel where one is registered) or 'loop' "
+                "(N scalar filters: exactly the scalar wrapper's filter, env by env)."
+            )
         gym.vector.VectorWrapper.__init__(self, env)
         self._closed = False
         inner = _vector_safety_wrappers(env)
@@ -343,7 +354,7 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
                 f"({type(base.torque_filter_batch).__name__}); expected none. close() that wrapper first, or wrap "
                 "a fresh vector env."
             )
-        from .cbf.batch import make_batch_filter
+        from .cbf.batch import LoopBatchFilter, make_batch_filter
 
         self.safety_spec: SafetySpec = base.safety_spec
         self.formulation = canonical_formulation(formulation)
@@ -355,8 +366,12 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
 
             sampled_filter_class(self.safety_spec)
         self.backend = backend
-        self.filter = make_batch_filter(self.formulation, self.safety_spec, base.num_envs, backend=backend,
-                                        **filter_kwargs)
+        if batch == "loop":
+            self.filter = LoopBatchFilter(self.formulation, self.safety_spec, base.num_envs, backend=backend,
+                                          **filter_kwargs)
+        else:
+            self.filter = make_batch_filter(self.formulation, self.safety_spec, base.num_envs, backend=backend,
+                                            **filter_kwargs)
         self.formulation = getattr(self.filter, "formulation", self.formulation)
         base.set_torque_filter_batch(self.filter)
         self._ticks_per_step = int(base.ticks_per_step)

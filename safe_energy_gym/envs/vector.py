@@ -25,7 +25,12 @@ Reset options: ``seed`` (int: env i gets seed + i; or a list of N), ``options`` 
 
 Torque filter hook: :meth:`RobotVectorEnv.set_torque_filter_batch` installs a
 :class:`~safe_energy_gym.cbf.batch.BatchFilter` (``filter_batch(q, dq, u_ref)`` over (N, n) arrays),
-called at every actuator tick for all N envs; the envs that reset get ``filter.reset(mask)``.
+called at every actuator tick for all N envs; the envs that reset get ``filter.reset(mask)``. A filter
+that skips ticks it certifies in advance (the scalar pendulum filter's ``free_ticks``, which the scalar
+env honours) is honoured the same way, env by env, when the batch filter offers it: the scalar filters
+of a ``LoopBatchFilter``, or a compiled one with ``free_ticks_batch(q, dq, u_ref, n)`` and
+``filter_batch(q, dq, u_ref, mask=...)``; a batch filter without it is called at every tick (its
+decisions then differ from the scalar env's where the skip changes the filter's identification).
 :class:`~safe_energy_gym.wrappers.VectorEnergyCBFSafetyWrapper` installs one.
 """
 
@@ -38,6 +43,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..cbf.batch import LoopBatchFilter
 from ..errors import InvalidInputError, InvalidParameterError, NonFiniteStateError
 from . import vector_kernels as K
 from .arm_reach import ArmReachEnv
@@ -353,15 +359,71 @@ class RobotVectorEnv(VectorEnv):
             run(self._q, self._dq, self._masses, u_ref, self._p, self.ticks_per_step, active, self._u_last,
                 sat, viol, h_min, self._h_last)
             return h_min, viol, sat
-        for _ in range(self.ticks_per_step):
-            u = np.asarray(bf.filter_batch(self._q, self._dq, u_ref), dtype=np.float64)
-            if u.shape != (N, self._n) or not K.all_finite(u):
-                raise InvalidInputError(
-                    f"torque filter: filter_batch returned {'shape ' + str(u.shape) if u.shape != (N, self._n) else 'non-finite torques'}; "
-                    f"expected finite torques of shape ({N}, {self._n}) (N m)."
-                )
+        T = self.ticks_per_step
+        free = self._free_ticks(bf, u_ref, T, active)
+        if free is None:
+            for _ in range(T):
+                u = self._checked(bf.filter_batch(self._q, self._dq, u_ref))
+                run(self._q, self._dq, self._masses, u, self._p, 1, active, self._u_last, sat, viol, h_min,
+                    self._h_last)
+            return h_min, viol, sat
+        # the filter skips the first free[i] ticks of env i (it accounts them itself): the reference is
+        # held there, as in the scalar env; the other ticks are filtered env by env
+        t = 0
+        while t < T:
+            need = active & (free <= t)
+            if not need.any():
+                k = int(min(T, free[active].min())) - t if active.any() else T - t
+                run(self._q, self._dq, self._masses, u_ref, self._p, k, active, self._u_last, sat, viol, h_min,
+                    self._h_last)
+                t += k
+                continue
+            u = self._filter_some(bf, need, u_ref)
             run(self._q, self._dq, self._masses, u, self._p, 1, active, self._u_last, sat, viol, h_min, self._h_last)
+            t += 1
         return h_min, viol, sat
+
+    def _checked(self, u) -> np.ndarray:
+        """A batch filter's output as a finite (N, n) float64 array, else InvalidInputError."""
+        N, n = self.num_envs, self._n
+        u = np.asarray(u, dtype=np.float64)
+        if u.shape != (N, n) or not K.all_finite(u):
+            raise InvalidInputError(
+                f"torque filter: filter_batch returned {'shape ' + str(u.shape) if u.shape != (N, n) else 'non-finite torques'}; "
+                f"expected finite torques of shape ({N}, {n}) (N m)."
+            )
+        return u
+
+    def _free_ticks(self, bf, u_ref: np.ndarray, n_ticks: int, active: np.ndarray):
+        """Per env, the ticks at the step's start the filter certifies at once (the scalar filter's
+        ``free_ticks``: it accounts them itself and is not called for them), (N,) int; None when the
+        filter has no such skip. Sources: ``bf.free_ticks_batch(q, dq, u_ref, n)`` (a batch filter that
+        also takes ``filter_batch(q, dq, u_ref, mask=...)``), or the scalar filters of a
+        :class:`~safe_energy_gym.cbf.batch.LoopBatchFilter`."""
+        fn = getattr(bf, "free_ticks_batch", None)
+        if callable(fn):
+            return np.asarray(fn(self._q, self._dq, u_ref, n_ticks), dtype=np.int64)
+        filters = getattr(bf, "filters", None)
+        if not isinstance(bf, LoopBatchFilter) or not all(callable(getattr(f, "free_ticks", None)) for f in filters):
+            return None
+        free = np.zeros(self.num_envs, dtype=np.int64)
+        for i in np.flatnonzero(active):
+            free[i] = filters[i].free_ticks(self._q[i].tolist(), self._dq[i].tolist(), tuple(u_ref[i].tolist()), n_ticks)
+        return free
+
+    def _filter_some(self, bf, need: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
+        """Torques for one tick: the filter's for the envs ``need``, the reference for the others."""
+        if not isinstance(bf, LoopBatchFilter):
+            u = self._checked(bf.filter_batch(self._q, self._dq, u_ref, mask=need))
+            return np.where(need[:, None], u, u_ref)
+        u = u_ref.copy()
+        for i in np.flatnonzero(need):
+            f = bf.filters[i]
+            unc, intv = f.stats.uncertified, f.stats.intervened
+            u[i] = f.filter_tick(self._q[i].tolist(), self._dq[i].tolist(), tuple(u_ref[i].tolist()))
+            bf.certified[i] = f.stats.uncertified == unc
+            bf.intervened[i] = f.stats.intervened != intv
+        return self._checked(u)
 
     def _check_finite(self, active: np.ndarray) -> None:
         if K.all_finite(self._q) and K.all_finite(self._dq):
