@@ -38,8 +38,15 @@ CFG_SIZE = C_FACES + 12
 S_BOX, S_PREV, S_HASPREV, S_TICKNO, S_NOTCONV, S_INFEAS, S_ROUNDS = 0, 4, 10, 11, 12, 13, 14
 ST_SIZE = 15
 N_ACT = 5  # at most 4 faces + 1 velocity limit
+#: the identification skips a tick when (|qdot0| + |qdot1|) dt exceeds this (rad): a chosen validity bound
+#: of its integration-error model (was 0.04: at 100 Hz a light arm's first tick exceeded it, the mass box
+#: never narrowed and the braking problem over the declared box became infeasible). With 0.2 the true
+#: masses stayed inside the identified box at every step of 480 adversarial episodes per rate, 50-1000 Hz,
+#: with the plant integrated at the tick and at 1e-4 s (measured, not proven).
+ID_MAX_TURN = 0.2
 POLY_CAP = 64  # Sutherland-Hodgman on 4 strips: at most doubles per strip from 4 vertices
-W_ACT, W_POLY, W_ROWS = 0, N_ACT * 7, N_ACT * 7 + 4 * POLY_CAP
+ACT_W = 12  # per active functional: 6 pieces of (A2), A*, S(u) = s0 + s1 |u0| + s2 |u1|, margin ka, kb
+W_ACT, W_POLY, W_ROWS = 0, N_ACT * ACT_W, N_ACT * ACT_W + 4 * POLY_CAP
 
 
 def make_cfg(l, g, u_max, dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange, identify,
@@ -65,7 +72,7 @@ def make_work(max_exchange: int) -> np.ndarray:
 def work_views(cfg, work):
     """(faces (4, 3), act (5, 7), poly (2, 64, 2), rows (R, 3)): views of cfg and the scratch."""
     n_rows = 4 + N_ACT * (int(cfg[C_MAXEX]) + 1)
-    return (cfg[C_FACES:C_FACES + 12].reshape((4, 3)), work[W_ACT:W_POLY].reshape((N_ACT, 7)),
+    return (cfg[C_FACES:C_FACES + 12].reshape((4, 3)), work[W_ACT:W_POLY].reshape((N_ACT, ACT_W)),
             work[W_POLY:W_ROWS].reshape((2, POLY_CAP, 2)), work[W_ROWS:W_ROWS + 3 * n_rows].reshape((n_rows, 3)))
 
 
@@ -159,8 +166,9 @@ def worst(f, u0, u1, s2, box, lv):
 
 
 @njit(error_model="numpy")
-def scale_bound(f, s2, box, lv, U0, U1):
-    """Cheap upper bound on |L| over the torque box and the mass box (for screening and drift)."""
+def scale_terms(f, s2, box, lv):
+    """(s0, s1, s2'): |L(u, m)| <= s0 + s1 |u0| + s2' |u1| for every m in the mass box (A2), m/s^2 and
+    m/s^2 per N m: a cheap bound for screening and for the within-tick drift margin."""
     cx, e20, e21, beta, gamma, c0 = f[0], f[1], f[2], f[3], f[4], f[5]
     m1lo, m2lo, m2hi = box[0], box[2], box[3]
     l2 = lv * lv
@@ -170,19 +178,73 @@ def scale_bound(f, s2, box, lv, U0, U1):
     alt = m2hi / m1lo
     if alt < g_ratio:  # bounds m2 / (m1 + s^2 m2)
         g_ratio = alt
-    return ((abs(cx) / m2lo + abs(e20) / den) * U0 + abs(e21) / den * U1
-            + abs(beta) + abs(gamma) * g_ratio) / l2 + abs(c0)
+    return (abs(beta) + abs(gamma) * g_ratio) / l2 + abs(c0), (abs(cx) / m2lo + abs(e20) / den) / l2, \
+        abs(e21) / den / l2
+
+
+@njit(error_model="numpy")
+def drift_margin(a, u0, u1):
+    """The within-tick drift margin at torque u (m/s^2) of the active row a: S(u) (ka + kb S(u)) with
+    S(u) = s0 + s1 |u0| + s2 |u1| >= |L(u, m)| (:func:`limits` documents ka, kb); convex in u."""
+    S = a[7] + a[8] * abs(u0) + a[9] * abs(u1)
+    return S * (a[10] + a[11] * S)
+
+
+@njit(error_model="numpy")
+def tick_lhs(a, u0, u1, s2, box, lv):
+    """The left side of the tick constraint of row a at torque u: (exact max over the mass box of
+    L(u, m) + the drift margin at u, the argmax m1, m2)."""
+    val, m1, m2 = worst(a, u0, u1, s2, box, lv)
+    return val + drift_margin(a, u0, u1), m1, m2
+
+
+@njit(error_model="numpy")
+def cut_row(a, x0, x1, m1, m2, s2, lv, backoff):
+    """A cutting plane (kx, ky, b), kx u0 + ky u1 <= b, for row a at the current point x: L at the
+    argmax masses (m1, m2) (exact, linear in u) plus the linearization of the convex drift margin at
+    x (a supporting plane), so the plane contains the whole admissible set; tightened by
+    backoff (1 + |A*|) so the cutting planes stop after finitely many rounds."""
+    kx, ky, k0 = row_at(a, m1, m2, s2, lv)
+    S = a[7] + a[8] * abs(x0) + a[9] * abs(x1)
+    de = a[10] + 2.0 * a[11] * S  # d margin / d S
+    g0 = a[8] * (1.0 if x0 > 0.0 else (-1.0 if x0 < 0.0 else 0.0))
+    g1 = a[9] * (1.0 if x1 > 0.0 else (-1.0 if x1 < 0.0 else 0.0))
+    rhs = a[6]
+    b = rhs - k0 - S * (a[10] + a[11] * S) + de * (g0 * x0 + g1 * x1) - backoff * (1.0 + abs(rhs))
+    return kx + de * g0, ky + de * g1, b
 
 
 @njit(error_model="numpy")
 def limits(cfg, faces, box, q1, q2, w1, w2, act):
-    """Fill ``act`` with the tick's binding functionals and bounds (row i: 6 pieces, then A* minus the
-    drift margin: max_m L(u, m) <= act[i, 6]); returns (count, s^2, inside), inside: the tick starts in the
-    invariant set (h_s >= 0 for every face (S1), and x_e_dot <= v_d - eps_v for the velocity limit)."""
+    """Fill ``act`` with the tick's binding functionals and bounds; returns (count, s^2, inside), inside:
+    the tick starts in the invariant set (h_s >= 0 for every face (S1), and x_e_dot <= v_d - eps_v for the
+    velocity limit). Row i: the 6 pieces of (A2), A* (S3), the scale terms s0, s1, s2 of the whole
+    end-effector acceleration (:func:`scale_terms` of the x row plus the y row: |p_ddot|_1 <= S(u)),
+    ka = drift |qdot| dt, kb = drift dt^2 / (2 l). The tick constraint is
+
+        max_m L(u, m) + S(u) (ka + kb S(u)) <= A*,   S(u) = s0 + s1 |u0| + s2 |u1|,
+
+    the drift margin being the change of L = n^T p_ddot (n the fixed face normal) while the state moves
+    during the tick under the chosen torque u: p_ddot turns with the configuration, at a rate ~ drift
+    S(u) |qdot(t)|, and |qdot(t)| <= |qdot| + S(u) t / l, so L changes over the tick by at most
+    drift S(u) (|qdot| dt + S(u) dt^2 / (2 l)): linear and quadratic in dt, evaluated at the chosen torque
+    (the whole torque box would make it grow as (U / m_lo)^2 dt^2: at 200 Hz larger than any A*). A row
+    that cannot bind for any torque of the box is dropped (its |L| bound at U + margin(U) <= A*)."""
     lv, dt, a_b, eps_d = cfg[C_L], cfg[C_DT], cfg[C_AB], cfg[C_EPSD]
     oc, s2, H0, H1, E0, E1, J00, J01, J10, J11, jd0, jd1, p0, p1, pd0, pd1 = tick_terms(
         lv, cfg[C_G], q1, q2, w1, w2)
     speed = math.hypot(w1, w2)
+    # scale terms of the whole end-effector acceleration (x row + y row), for the drift margin
+    fx = functional(J00, J01, jd0, oc, H0, H1, E0, E1)
+    fy = functional(J10, J11, jd1, oc, H0, H1, E0, E1)
+    for j in range(6):
+        act[0, j], act[1, j] = fx[j], fy[j]
+    tx0, tx1, tx2 = scale_terms(act[0], s2, box, lv)
+    ty0, ty1, ty2 = scale_terms(act[1], s2, box, lv)
+    t0, t1, t2 = tx0 + ty0, tx1 + ty1, tx2 + ty2
+    ka, kb = cfg[C_DRIFT] * speed * dt, cfg[C_DRIFT] * 0.5 * dt * dt / lv
+    St = t0 + t1 * cfg[C_U0] + t2 * cfg[C_U1]
+    e_box = St * (ka + kb * St)
     inside = True
     inv_2ab = 0.5 / a_b
     n = 0
@@ -206,11 +268,10 @@ def limits(cfg, faces, box, q1, q2, w1, w2, act):
         f = functional(sig * Jk0, sig * Jk1, sig * jdk, oc, H0, H1, E0, E1)
         for j in range(6):
             act[n, j] = f[j]
-        S = scale_bound(act[n], s2, box, lv, cfg[C_U0], cfg[C_U1])
-        e = cfg[C_DRIFT] * S * (speed * dt + 0.5 * S * dt * dt / lv)
-        if a_star - e >= S:
+        s0, s1, s2u = scale_terms(act[n], s2, box, lv)
+        if a_star - e_box >= s0 + s1 * cfg[C_U0] + s2u * cfg[C_U1]:
             continue  # cannot bind for any torque in the box and any mass
-        act[n, 6] = a_star - e
+        act[n, 6], act[n, 7], act[n, 8], act[n, 9], act[n, 10], act[n, 11] = a_star, t0, t1, t2, ka, kb
         n += 1
     return n, s2, inside
 
@@ -276,8 +337,8 @@ def identify(cfg, st, q1, q2, w1, w2, strips, poly) -> None:
     p1, p2, v1, v2, u0, u1 = st[S_PREV], st[S_PREV + 1], st[S_PREV + 2], st[S_PREV + 3], st[S_PREV + 4], \
         st[S_PREV + 5]
     dt, lv, g = cfg[C_DT], cfg[C_L], cfg[C_G]
-    if (abs(v1) + abs(v2) + abs(w1) + abs(w2)) * dt > 0.04:
-        return  # the tick turns too far for the plant's own integrator to match the model
+    if (abs(v1) + abs(v2) + abs(w1) + abs(w2)) * dt > ID_MAX_TURN:
+        return  # the tick turns too far for the error model below (and a coarse plant integrator)
     l2 = lv * lv
     c0, c1 = math.cos(p1), math.cos(q1)
     # momenta per unit mass: A_1 qdot = (0, l^2 w2), A_2 qdot = (l^2 (w1 + (c - 1) w2), l^2 ((c - 1) w1 + (2 - 2c) w2))
@@ -304,11 +365,15 @@ def identify(cfg, st, q1, q2, w1, w2, strips, poly) -> None:
     dqd = acc * dt
     osc1 = g * lv * dqm
     osc2 = lv * lv * (2.5 * V * dqd + 1.5 * V * V * dqm) + 4.0 * g * lv * dqm
-    err = dt * (st[S_BOX + 1] * osc1 + st[S_BOX + 3] * osc2) + 1e-9 + 1e-6 * (abs(u0) + abs(u1)) * dt
+    # |sum_i m_i (c_ij - true_ij)| <= m1 E1 + m2 E2: the integration error is linear in the (unknown)
+    # masses, so it stays on the mass side of each strip (rigorous for every m in the box, and far
+    # narrower for light arms than the bound at the box's heaviest masses)
+    E1, E2 = dt * osc1, dt * osc2
+    err = 1e-9 + 1e-6 * (abs(u0) + abs(u1)) * dt
     for j in range(2):
         a, b, rhs = (c10, c20, u0 * dt) if j == 0 else (c11, c21, u1 * dt)
-        strips[2 * j, 0], strips[2 * j, 1], strips[2 * j, 2] = a, b, rhs + err
-        strips[2 * j + 1, 0], strips[2 * j + 1, 1], strips[2 * j + 1, 2] = -a, -b, -rhs + err
+        strips[2 * j, 0], strips[2 * j, 1], strips[2 * j, 2] = a - E1, b - E2, rhs + err
+        strips[2 * j + 1, 0], strips[2 * j + 1, 1], strips[2 * j + 1, 2] = -a - E1, -b - E2, -rhs + err
     _clip_box(st[S_BOX:S_BOX + 4], strips, poly)
 
 
@@ -330,7 +395,7 @@ def _violation(act, n, u0, u1, s2, box, lv):
     """max over the active functionals of (exact worst case over the box - bound); -inf if none."""
     v = -math.inf
     for i in range(n):
-        v = _pmax(v, worst(act[i], u0, u1, s2, box, lv)[0] - act[i, 6])
+        v = _pmax(v, tick_lhs(act[i], u0, u1, s2, box, lv)[0] - act[i, 6])
     return v
 
 
@@ -356,14 +421,11 @@ def solve_tick(cfg, st, act, n_act, s2, inside, rows, ur0, ur1, w1, w2):
         added = False
         for i in range(n_act):
             rhs = act[i, 6]
-            val, m1, m2 = worst(act[i], x, y, s2, box, lv)
+            val, m1, m2 = tick_lhs(act[i], x, y, s2, box, lv)
             if val != val or rhs != rhs:
                 return 0.0, 0.0, False, True
             if val > rhs:
-                # the cut is tightened by a small back-off so that the cutting planes stop after
-                # finitely many rounds with a point that satisfies the exact constraint
-                kx, ky, k0 = row_at(act[i], m1, m2, s2, lv)
-                rows[m, 0], rows[m, 1], rows[m, 2] = kx, ky, rhs - k0 - backoff * (1.0 + abs(rhs))
+                rows[m, 0], rows[m, 1], rows[m, 2] = cut_row(act[i], x, y, m1, m2, s2, lv, backoff)
                 m += 1
                 added = True
         if not added:

@@ -34,10 +34,18 @@ Online identification: the momentum balance over a tick,
 bounding box is the new mass box.
 
 What is NOT proven here (stated plainly, measured instead by the adversarial bench and tests):
-- the within-tick drift margin e_f (the change of a_f while the state moves during a tick) is a
-  margin scaled from the measured motion, not a rigorous bound;
+- the within-tick drift margin e_f (the change of a_f = n^T p_ddot while the state moves during a tick)
+  is a model, not a rigorous bound: p_ddot turns at a rate drift |qdot(t)| with |qdot(t)| <= |qdot| +
+  S(u) t / l, S(u) >= |p_ddot|_1 the bound at the *chosen* torque u, hence
+  e_f(u) = drift S(u) (|qdot| dt + S(u) dt^2 / (2 l)): its dependence on dt and u is derived, the
+  factor ``drift`` (1.0) is chosen. e_f is convex in u, so the cutting planes linearize it (supporting
+  planes: still a relaxation). Before, the margin used the bound over the whole torque box, which grows
+  as (U / m_lo)^2 dt^2 and made every tick infeasible at 200 Hz (each within-tick change was bounded by
+  the largest acceleration any torque could give the lightest arm);
 - the identification's integration-error margin uses the measured velocity change of the tick to
-  bound the acceleration inside the tick;
+  bound the acceleration inside the tick (the error, linear in the unknown masses, stays on the mass
+  side of each strip: for every mass in the box, not only at the box's heaviest); ticks that turn
+  more than ``kernels_arm.ID_MAX_TURN`` rad are skipped;
 - the braking authority a_b is a constant chosen for the default box, arm and actuator (it must hold
   against gravity and the centrifugal terms at the speeds the barrier allows); it is not derived.
 When no admissible torque exists the filter returns the least-violating one with certified=False.
@@ -56,11 +64,45 @@ import numpy as np
 from .._validate import check_count, check_flag, check_real
 from ..errors import InvalidParameterError
 from . import kernels_arm as K
-from .base import SafetyFilter
+from .base import SafetyFilter, warn_guarantee
 from .batch import BATCH_KERNELS, BatchFilter, BatchStats, check_batch
 from .constraints import PositionLimits, VelocityLimit
 from .qp2 import project_polygon
 from .spec import SafetySpec
+
+
+#: what the adversarial bench measured per actuator rate (plant RK4 at 1e-4 s and at the tick, the filter fed
+#: the measured state each tick; 140 episodes per rate and limit: outward, along-velocity, bang-bang, uniform
+#: policies x grid and random masses 0.1-10 kg, 100 agent steps); tests/safety/test_arm_rates.py re-checks it
+MEASURED_RATES = {
+    1000: "measured: 0 violations and 0 uncertified ticks in 280 adversarial episodes (box and x_e_dot limit)",
+    500: "measured: 0 violations and 0 uncertified ticks in 280 adversarial episodes (box and x_e_dot limit)",
+    200: "measured: 0 violations and 0 uncertified ticks in 280 adversarial episodes (box and x_e_dot limit)",
+    100: "known failures: 1 of 280 adversarial episodes violates (x_e_dot limit), after ticks reported uncertified",
+    50: "known failures: 125 of 280 adversarial episodes violate, after ticks reported uncertified",
+}
+#: the condition that fails below 200 Hz (named in ``guarantee["rate"]``)
+FAILING_AT_LOW_RATE = (
+    "robust feasibility of the braking barrier over the identified mass box: within one tick a light arm (0.1 kg) "
+    "gains a speed from which no torque brakes at a_b for every mass still in the box once the drift margin "
+    "(quadratic in dt) is added; those ticks are infeasible and reported uncertified (least-violating torque)"
+)
+
+
+def rate_statement(dt: float) -> dict:
+    """``guarantee["rate"]``: what holds at the tick dt (s), from :data:`MEASURED_RATES` (the nearest measured
+    rate at or below 1 / dt; nothing is proven at any rate: see the module docstring)."""
+    hz = 1.0 / dt
+    below = [r for r in sorted(MEASURED_RATES) if r <= hz + 1e-9]
+    out = {"tick_hz": hz, "proven": False}
+    if not below:
+        out["status"] = f"not measured below {min(MEASURED_RATES)} Hz: expect more failures than there"
+        out["failing_condition"] = FAILING_AT_LOW_RATE
+        return out
+    r = below[-1]
+    out["status"] = MEASURED_RATES[r] + ("" if abs(hz - r) < 1e-9 else f" (at {r} Hz; {hz:g} Hz not measured itself)")
+    out["failing_condition"] = None if r >= 200 else FAILING_AT_LOW_RATE
+    return out
 
 
 class _ArmSettings:
@@ -119,7 +161,9 @@ class _ArmSettings:
             "mass_range": spec.mass_range,
             "initial_set": "every face: |v toward it| <= sqrt(2 a_b (d - eps_d)); x_e_dot <= v_d - eps_v",
             "proven": "exact worst case over the mass box of every face acceleration; rigorous cuts",
-            "heuristic": "within-tick drift margin, identification error margin, braking authority a_b",
+            "heuristic": "within-tick drift margin (its dependence on dt and the torque derived, the factor drift "
+                         "chosen), identification error margin, braking authority a_b",
+            "rate": rate_statement(self.dt),
         }
 
 
@@ -127,7 +171,10 @@ class SampledArmFilter(_ArmSettings, SafetyFilter):
     """Sampled-data filter for :class:`~safe_energy_gym.models.TwoLinkArm` (see module docstring).
 
     a_b: braking deceleration of the barrier (m/s^2). lam in (0, 1]: discrete decay rate. eps_d (m),
-    eps_v (m/s): margins. drift: scale of the within-tick drift margin. identify: online mass box.
+    eps_v (m/s): margins. drift: the factor of the within-tick drift margin (the turning rate of the
+    end-effector acceleration per rad/s of joint speed; 1.5). identify: online mass box. max_exchange:
+    cutting-plane rounds per tick before the least-violating fallback (32). ``guarantee["rate"]`` says
+    what was measured at the spec's tick rate and, below 200 Hz, the condition that fails.
     """
 
     formulation = "sampled"
@@ -142,9 +189,9 @@ class SampledArmFilter(_ArmSettings, SafetyFilter):
         h_smooth: float = 0.02,
         eps_d: float = 1e-4,
         eps_v: float = 1e-4,
-        drift: float = 0.3,
+        drift: float = 1.5,
         identify: bool = True,
-        max_exchange: int = 8,
+        max_exchange: int = 32,
         lam_v: float = 0.2,
     ) -> None:
         super().__init__(spec, backend)
@@ -218,13 +265,33 @@ class SampledArmFilter(_ArmSettings, SafetyFilter):
         n, s2, inside = K.limits(self._cfg, self._faces, self._st[K.S_BOX:K.S_BOX + 4], float(q1), float(q2),
                                  float(w1), float(w2), self._act)
         act = self._act
-        return [(tuple(float(x) for x in act[i, :6]), float(act[i, 6])) for i in range(n)], float(s2), bool(inside)
+        rows = []
+        for i in range(n):
+            a = [float(x) for x in act[i]]
+            rows.append((tuple(a[:6] + a[7:]), a[6]))
+        return rows, float(s2), bool(inside)
+
+    @staticmethod
+    def _act_row(f, rhs=math.nan):
+        a = np.zeros(K.ACT_W)
+        a[:6] = f[:6]
+        a[6] = rhs
+        a[7:7 + len(f) - 6] = f[6:]
+        return a
 
     def _worst(self, f, u0, u1, s2):
-        """Exact max over the mass box of L(u, m) and its argmax (val, (m1, m2)) (<= 8 candidates)."""
-        val, m1, m2 = K.worst(np.asarray(f[:6], dtype=np.float64), float(u0), float(u1), float(s2),
-                              self._st[K.S_BOX:K.S_BOX + 4], self.l)
+        """The left side of the tick constraint at torque u for a functional f of :meth:`_limits`: the exact
+        max over the mass box of L(u, m) (<= 8 candidates) plus f's drift margin at u (none for the 6 bare
+        pieces of (A2)); returns (val, (m1, m2)) with the argmax masses."""
+        val, m1, m2 = K.tick_lhs(self._act_row(f), float(u0), float(u1), float(s2),
+                                 self._st[K.S_BOX:K.S_BOX + 4], self.l)
         return float(val), (float(m1), float(m2))
+
+    def _cut(self, f, rhs, x, m1, m2, s2):
+        """The cutting plane (kx, ky, b) of :func:`.kernels_arm.cut_row` for f, bound rhs, at the point x."""
+        kx, ky, b = K.cut_row(self._act_row(f, rhs), float(x[0]), float(x[1]), float(m1), float(m2), float(s2),
+                              self.l, 1e-4)
+        return float(kx), float(ky), float(b)
 
     def _row(self, f, m1, m2, s2):
         """(kx, ky, k0) with L = kx u0 + ky u1 + k0 at masses (m1, m2)."""
@@ -258,7 +325,6 @@ class SampledArmFilter(_ArmSettings, SafetyFilter):
         rows = [(1.0, 0.0, U0), (-1.0, 0.0, U0), (0.0, 1.0, U1), (0.0, -1.0, U1)]
         x, y = min(max(u_ref[0], -U0), U0), min(max(u_ref[1], -U1), U1)
         fallback = False
-        backoff = 1e-4
         rounds = 0
         converged = True
         st = self._st
@@ -269,8 +335,7 @@ class SampledArmFilter(_ArmSettings, SafetyFilter):
                 if val != val or rhs != rhs:
                     raise FloatingPointError("non-finite worst case")
                 if val > rhs:
-                    kx, ky, k0 = self._row(f, m1, m2, s2)
-                    rows.append((kx, ky, rhs - k0 - backoff * (1.0 + abs(rhs))))
+                    rows.append(self._cut(f, rhs, (x, y), m1, m2, s2))
                     added = True
             if not added:
                 break
@@ -344,8 +409,8 @@ class SampledArmBatchFilter(_ArmSettings, BatchFilter):
     backend = "closed-form"
 
     def __init__(self, spec: SafetySpec, n_envs: int, a_b: float = 3.0, lam: float = 0.05, h_smooth: float = 0.02,
-                 eps_d: float = 1e-4, eps_v: float = 1e-4, drift: float = 0.3, identify: bool = True,
-                 max_exchange: int = 8, lam_v: float = 0.2) -> None:
+                 eps_d: float = 1e-4, eps_v: float = 1e-4, drift: float = 1.5, identify: bool = True,
+                 max_exchange: int = 32, lam_v: float = 0.2) -> None:
         BatchFilter.__init__(self, spec, n_envs)
         self._init_settings(spec, a_b, lam, h_smooth, eps_d, eps_v, drift, identify, max_exchange, lam_v)
         N = self.n_envs
@@ -354,15 +419,14 @@ class SampledArmBatchFilter(_ArmSettings, BatchFilter):
         self.certified, self.intervened = self._flags[0], self._flags[1]  # views: the kernel writes them
         self._new_stats()
         self.reset()
+        if not self.guarantee["certified_config"]:
+            warn_guarantee("SampledArmFilter", self.guarantee["reason"])
 
     def _new_stats(self) -> None:
         N = self.n_envs
         self._counts = np.zeros((N, 4), dtype=np.int64)  # ticks, intervened, uncertified, fallbacks
         # applied torque (2), peak_torque, peak_command (N m), last applied torque (2), last reference (2)
-        res = np.zeros((N, 8))
-        if hasattr(self, "_res"):
-            res[:, :2] = self._res[:, :2]
-        self._res = res
+        self._res = np.zeros((N, 8))
 
     @property
     def mass_box(self) -> np.ndarray:
