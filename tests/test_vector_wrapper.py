@@ -221,3 +221,19 @@ def test_compiled_pendulum_batch_filter_takes_the_scalar_env_decisions():
     env = make_env(PEND, "position", "sampled/closed-form")
     want = [run_episode(env, make_policy(p), seed=s, mass=m, steps=40) for m, p, s in plan]
     assert [g.h_min for g in got] == [w.h_min for w in want]
+
+
+def test_bench_env_n_envs_reports_native_and_baseline_steps_per_second_and_ratios():
+    from safe_energy_gym.bench.env import run, run_vector
+
+    recs = {r["name"]: r for r in run(quick=True, n_envs=[2])}
+    base = "env/Pendulum-v0/position/n2"
+    for v in ("native", "native_filter", "sync", "sync_filter"):
+        assert recs[f"{base}/{v}/env_steps_per_s"]["value"] > 0
+        assert recs[f"{base}/{v}/step_time_p99"]["value"] >= recs[f"{base}/{v}/step_time_p50"]["value"]
+    ratio = recs[f"{base}/native_filter_vs_sync_unfiltered"]
+    assert ratio["unit"] == "x" and ratio["value"] == pytest.approx(
+        recs[f"{base}/native_filter/env_steps_per_s"]["value"] / recs[f"{base}/sync/env_steps_per_s"]["value"])
+    assert "ArmReach-v0/position/n2/native/env_steps_per_s" in " ".join(recs)
+    with pytest.raises(InvalidParameterError, match="n-envs"):
+        run_vector([0])
