@@ -332,9 +332,11 @@ def _default_filter_records(quick: bool, sizes) -> list[dict]:
                 dq = np.array([items[i][1] for i in idx])
                 u = np.array([items[i][2] for i in idx])
                 bf.filter_batch(q, dq, u)  # warm-up (compile / cache load)
-                reps = max(3, min(50, int(2000 // N))) if chain else max(5, min(200, int(20000 // N)))
-                if quick:
-                    reps = max(3, reps // 10)
+                t0 = time.perf_counter()
+                bf.filter_batch(q, dq, u)
+                t_call = time.perf_counter() - t0
+                budget = 0.3 if quick else 2.0  # seconds per (model, N): N scalar chain filters take ms each
+                reps = max(2, min(200, int(budget / max(t_call, 1e-9))))
                 ts = []
                 for _ in range(reps):
                     t0 = time.perf_counter()
