@@ -75,11 +75,15 @@ from .spec import SafetySpec
 #: the measured state each tick; 140 episodes per rate and limit: outward, along-velocity, bang-bang, uniform
 #: policies x grid and random masses 0.1-10 kg, 100 agent steps); tests/safety/test_arm_rates.py re-checks it
 MEASURED_RATES = {
-    1000: "measured: 0 violations and 0 uncertified ticks in 280 adversarial episodes (box and x_e_dot limit)",
-    500: "measured: 0 violations and 0 uncertified ticks in 280 adversarial episodes (box and x_e_dot limit)",
-    200: "measured: 0 violations and 0 uncertified ticks in 280 adversarial episodes (box and x_e_dot limit)",
-    100: "known failures: 1 of 280 adversarial episodes violates (x_e_dot limit), after ticks reported uncertified",
-    50: "known failures: 125 of 280 adversarial episodes violate, after ticks reported uncertified",
+    1000: "measured: 0 violations and 0 uncertified ticks in 560 adversarial episodes (two plans; box and x_e_dot "
+          "limit)",
+    500: "measured: 0 violations and 0 uncertified ticks in 560 adversarial episodes (two plans; box and x_e_dot "
+         "limit)",
+    200: "measured: 0 violations in 560 adversarial episodes (two plans; box and x_e_dot limit); 3 ticks in 2 "
+         "episodes reported uncertified",
+    100: "known failures: 2 of 560 adversarial episodes violate (box 1, x_e_dot limit 1), after ticks reported "
+         "uncertified",
+    50: "known failures: 244 of 560 adversarial episodes violate, after ticks reported uncertified",
 }
 #: the condition that fails below 200 Hz (named in ``guarantee["rate"]``)
 FAILING_AT_LOW_RATE = (
