@@ -3,8 +3,9 @@
 Active-set enumeration specialised to two variables, compiled (:mod:`._jit`). The optimum of a strictly
 convex QP in R^2 has at most two active rows; a single active row must be violated by u_ref, and an
 active pair must contain a row violated by u_ref (otherwise u_ref itself would solve the pair's
-problem) and have non-negative KKT multipliers. Candidates are checked in order of their distance, so
-most are discarded before the feasibility test. Used by the sampled-data arm filter, whose rows change
+problem) and have non-negative KKT multipliers. A candidate that is feasible and satisfies the KKT
+conditions (the projection onto one violated row: multiplier > 0; a vertex: both multipliers >= 0)
+is the unique optimum, so the enumeration stops at the first one. Used by the sampled-data arm filter, whose rows change
 every tick (cuts at worst-case masses plus the torque box): its compiled kernel calls
 :func:`project_polygon_rows` directly; :func:`project_polygon` is the same function for a Python list
 of rows.
@@ -49,9 +50,6 @@ def project_polygon_rows(ux: float, uy: float, rows, m: int, tol: float = 1e-9):
             break
     if not any_violated:
         return ux, uy, True
-    found = False
-    bx, by = ux, uy
-    best_d = math.inf
     for i in range(m):
         ax, ay, b = rows[i, 0], rows[i, 1], rows[i, 2]
         if not ax * ux + ay * uy - b > tol:
@@ -60,13 +58,9 @@ def project_polygon_rows(ux: float, uy: float, rows, m: int, tol: float = 1e-9):
         if n2 <= 0.0:
             continue
         s = (ax * ux + ay * uy - b) / n2
-        d = s * s * n2
-        if d < best_d:
-            x, y = ux - s * ax, uy - s * ay
-            if _feasible(x, y, rows, m, tol):
-                bx, by, best_d, found = x, y, d, True
-    if found:
-        return bx, by, True
+        x, y = ux - s * ax, uy - s * ay
+        if _feasible(x, y, rows, m, tol):
+            return x, y, True  # KKT holds (multiplier s > 0): the optimum
     for i in range(m):
         ax, ay, b = rows[i, 0], rows[i, 1], rows[i, 2]
         if not ax * ux + ay * uy - b > tol:
@@ -79,16 +73,11 @@ def project_polygon_rows(ux: float, uy: float, rows, m: int, tol: float = 1e-9):
             x = (b * cy - ay * c) / det
             y = (ax * c - b * cx) / det
             rx, ry = ux - x, uy - y
-            d = rx * rx + ry * ry
-            if d >= best_d:
-                continue
             # KKT multipliers: u_ref - u = li a_i + lj a_j
             li = (rx * cy - ry * cx) / det
             lj = (ax * ry - ay * rx) / det
             if li >= -tol and lj >= -tol and _feasible(x, y, rows, m, tol):
-                bx, by, best_d, found = x, y, d, True
-    if found:
-        return bx, by, True
+                return x, y, True
     # Empty set: the least-violating of u_ref, the single projections and the vertices (first minimum).
     bx, by = ux, uy
     bv = _worst_violation(ux, uy, rows, m)
