@@ -57,6 +57,7 @@ spec, N)``). The OSQP backend keeps its projection in Python around the same com
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -478,6 +479,14 @@ def _batch_factory(spec: SafetySpec, n_envs: int, backend: str = "closed-form", 
 
     if backend != "closed-form" or sampled_filter_class(spec) is not SampledArmFilter:
         return None
+    accepted = [p for p in inspect.signature(SampledArmBatchFilter.__init__).parameters
+                if p not in ("self", "spec", "n_envs")]
+    unknown = sorted(set(kw) - set(accepted))
+    if unknown:
+        raise InvalidParameterError(
+            f"SampledArmBatchFilter (formulation 'sampled'): got unknown settings {unknown}; expected any of "
+            f"{accepted}. Check the spelling, or pick the formulation that has them."
+        )
     return SampledArmBatchFilter(spec, n_envs, **kw)
 
 

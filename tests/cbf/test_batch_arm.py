@@ -224,6 +224,12 @@ def test_make_batch_filter_gives_the_compiled_kernel_only_for_the_arm_default_cl
     assert all(factory(chain, 2, "closed-form") is None for factory in BATCH_KERNELS["sampled"])
     bf = make_batch_filter("sampled", spec, 3, a_b=2.0, identify=False)
     assert bf.a_b == 2.0 and not bf.identify and bf.guarantee["certified_config"] is False
+    from safe_energy_gym.errors import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match=r"unknown settings \['kappa'\]"):
+        make_batch_filter("sampled", spec, 3, kappa=0.5)
+    with pytest.raises(InvalidParameterError, match="a_b"):
+        make_batch_filter("sampled", spec, 3, a_b=-1.0)
 
 
 def test_batch_inputs_of_the_wrong_shape_or_non_finite_are_rejected_naming_the_fix():
