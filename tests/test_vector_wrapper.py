@@ -22,6 +22,9 @@ from safe_energy_gym.errors import InvalidParameterError, SafeEnergyGymError, Wr
 PEND = "safe_energy_gym/Pendulum-v0"
 ARM = "safe_energy_gym/ArmReach-v0"
 TOL = 1e-12
+#: added to scalar envs' infos at the time limit once rl_zoo3 is imported in the process (its gym patch
+#: replaces gymnasium's TimeLimit); the native vector env has no such wrapper
+RL_ZOO_KEYS = ("TimeLimit.truncated", "_TimeLimit.truncated")
 #: the batch filter whose decisions equal the scalar env's: the pendulum's compiled kernel has no tick
 #: skip (free_ticks) yet, so its identification differs from the scalar env's; N scalar filters honour it
 BATCH = {PEND: "loop", ARM: "auto"}
@@ -34,6 +37,7 @@ def native(env_id, n, **kw):
 
 
 def assert_infos_equal(a, b, path="info"):
+    b = {k: v for k, v in b.items() if k not in RL_ZOO_KEYS}
     assert set(a) == set(b), f"{path}: keys differ: {set(a) ^ set(b)}"
     for k, vb in b.items():
         va = a[k]

@@ -25,6 +25,9 @@ from safe_energy_gym.errors import InvalidInputError, InvalidParameterError, Non
 IDS = (PENDULUM_ID, ARM_ID, CHAIN_ID)
 CLASSES = {PENDULUM_ID: PendulumVectorEnv, ARM_ID: ArmReachVectorEnv, CHAIN_ID: ChainReachVectorEnv}
 TOL = 1e-12
+#: added to scalar envs' infos at the time limit once rl_zoo3 is imported in the process (its gym patch
+#: replaces gymnasium's TimeLimit); the native vector env has no such wrapper
+RL_ZOO_KEYS = ("TimeLimit.truncated", "_TimeLimit.truncated")
 
 
 def make_native(env_id, n, **kw):
@@ -39,6 +42,7 @@ def make_sync(env_id, n, autoreset_mode=AutoresetMode.NEXT_STEP, max_episode_ste
 
 def assert_infos_equal(a, b, path="info"):
     """Same keys, masks and values (to TOL for floats; object arrays element by element)."""
+    b = {k: v for k, v in b.items() if k not in RL_ZOO_KEYS}
     assert set(a) == set(b), f"{path}: keys differ: {set(a) ^ set(b)}"
     for k, vb in b.items():
         va = a[k]
