@@ -102,6 +102,8 @@ class GeneralSampledFilter(SafetyFilter):
     cap_growth = 2.0
     cap_floor = 0.05
     cap_shrink = 4.0
+    #: enclosure rungs tried for the whole-torque-box margins (M3) before the capped ones
+    box_margin_levels = 3
 
     def __init__(self, spec: SafetySpec, backend: str = "closed-form", a_b: float | None = None,
                  kappa: float = 0.8, lam: float = 0.05, h_smooth: float = 0.02, eps_d: float = 1e-4,
@@ -345,7 +347,9 @@ class GeneralSampledFilter(SafetyFilter):
         D0, Ds = terms[0], terms[1]
         if estimated or self.margins == "estimated":
             return tick_margins_estimated(terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm)
-        return tick_margins(qa, dqa, terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm, self.dt, self._enclose)
+        # few rungs: where the whole torque box's fixed point does not close quickly, the capped margins do better
+        return tick_margins(qa, dqa, terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm, self.dt, self._enclose,
+                            max_levels=self.box_margin_levels)
 
     def _threshold(self, marg, c_norm: float, c0: float, k, speed: float, a_star: float, estimated: bool = False,
                    c=None):
