@@ -401,29 +401,28 @@ class GeneralSampledFilter(SafetyFilter):
         sign BA_k u <= sign Ba_k + (thr - sign c0) Bd_k; redundant rows (true for every torque of the box)
         are dropped."""
         BA, Ba, Bd, sub, _ = coeffs
-        rows, rhs = [], []
-        for col, sg, c0, thr, _k in faces:
-            A = sg * BA[:, :, col]
-            t = thr[sub] - sg * c0
-            r = sg * Ba[:, col] + t * Bd
-            mag = np.abs(A) @ self.U + np.abs(Ba[:, col]) + np.abs(t) * np.abs(Bd)
-            with np.errstate(invalid="ignore"):
-                r = r - ROW_SLACK * mag - 1e-300
-            r = np.where(np.isnan(r), -np.inf, r)
-            keep = np.abs(A) @ self.U > r
-            if not keep.any():
-                continue
-            A, r = A[keep], r[keep]
-            nrm = np.linalg.norm(A, axis=1)
-            ok = nrm > 0.0
-            rows.append(A[ok] / nrm[ok, None])
-            rhs.append(r[ok] / nrm[ok] - 2e-9)
-            if not ok.all():  # 0 <= negative: the set is empty
-                rows.append(np.zeros((1, self.n)))
-                rhs.append(np.array([-1.0]))
-        if not rows:
+        if not faces:
             return np.zeros((0, self.n)), np.zeros(0)
-        return np.vstack(rows), np.concatenate(rhs)
+        cols = np.array([f[0] for f in faces])
+        sg = np.array([f[1] for f in faces])
+        c0 = np.array([f[2] for f in faces])
+        thr = np.stack([f[3] for f in faces])  # (E, K)
+        A = sg[:, None, None] * np.moveaxis(BA[:, :, cols], 2, 0)  # (E, R, n)
+        t = thr[:, sub] - (sg * c0)[:, None]  # (E, R)
+        Bc = Ba[:, cols].T  # (E, R)
+        with np.errstate(invalid="ignore"):
+            r = sg[:, None] * Bc + t * Bd[None, :]
+            reach = np.abs(A) @ self.U  # (E, R): max of the row's left side over the torque box
+            r = r - ROW_SLACK * (reach + np.abs(Bc) + np.abs(t) * np.abs(Bd)[None, :]) - 1e-300
+        r = np.where(np.isnan(r), -np.inf, r)
+        keep = reach > r  # rows true for every torque of the box are dropped
+        A, r = A[keep], r[keep]
+        nrm = np.linalg.norm(A, axis=1)
+        ok = nrm > 0.0
+        G, h = A[ok] / nrm[ok, None], r[ok] / nrm[ok] - 2e-9
+        if not ok.all():  # 0 <= negative: the set is empty
+            G, h = np.vstack([G, np.zeros((1, self.n))]), np.concatenate([h, [-1.0]])
+        return G, h
 
     def _project(self, ur, coeffs, faces):
         """Projection of u_ref onto the rows of ``faces`` and the torque box: (feasible, u)."""
