@@ -460,7 +460,8 @@ class GeneralSampledFilter(SafetyFilter):
     def _capped(self, ur, qa, dqa, terms, data, part, coeffs, caps):
         """One attempt with per-sub-box, per-joint caps (K, n) on |qdd_j(x0)| (rad/s^2): margins (M4)-(M5),
         face rows with thresholds A* - e_B, cap rows; returns (feasible, u, faces)."""
-        marg = capped_tick_margins(qa, dqa, terms, part.lo, part.hi, caps, self.dt, self._enclose)
+        with np.errstate(over="ignore", invalid="ignore"):  # huge caps: inf bounds, not ok (never certified)
+            marg = capped_tick_margins(qa, dqa, terms, part.lo, part.hi, caps, self.dt, self._enclose)
         if not marg.ok.all():
             return False, None, None
         active, _ = self._active(data, marg, float(np.linalg.norm(dqa)))

@@ -1,0 +1,82 @@
+"""Per-tick cost of :class:`~.general.GeneralSampledFilter`: p50 / p99 of ``filter_tick`` (us) per model and
+margins mode, on random states inside the default sets of ArmReach-v0 and ChainReach-v0 (3 rod links,
+armature 0.01), built from the models directly (no env). ``python -m safe_energy_gym.cbf.sampled.timing
+[N]``; timing figures are noisy on a shared machine: compare modes within one run."""
+
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+
+from ...models import PlanarChain, TwoLinkArm
+from ..constraints import JointLimits, PositionLimits
+from ..spec import SafetySpec
+from .general import GeneralSampledFilter
+
+
+def default_specs() -> dict[str, SafetySpec]:
+    """The arm's box (ArmReach-v0 'position') and the 3-link rod chain's joint limits + tip box (ChainReach-v0)."""
+    arm = SafetySpec(TwoLinkArm(), PositionLimits((-0.4, 0.8), (0.4, 1.6)), (0.1, 10.0), 1e-3, (1e3, 1e3))
+    chain = SafetySpec(PlanarChain((0.5, 0.4, 0.3), link="rod", armature=0.01),
+                       (JointLimits((0.2, -2.6, -2.6), (2.9, -0.2, -0.2)), PositionLimits((-0.36, 0.3), (0.36, 0.9))),
+                       (0.1, 10.0), 1e-3, (400.0, 200.0, 80.0))
+    return {"arm": arm, "chain3-rod": chain}
+
+
+def _inside(spec: SafetySpec, rng: np.random.Generator) -> np.ndarray:
+    """A configuration (n,) with the task point inside the spec's PositionLimits (rejection sampling)."""
+    model: Any = spec.model
+    n = model.n
+    lo, hi = (np.array([0.3, -1.0]), np.array([2.8, 1.0])) if n == 2 else (np.array([0.3, -2.5, -2.5]), np.array([2.8, -0.3, -0.3]))
+    box = [c for c in spec.constraints if isinstance(c, PositionLimits)][0]
+    for _ in range(10000):
+        q = rng.uniform(lo, hi)
+        p = model.task_point(q)
+        if all(a < x < b for a, x, b in zip(box.lower, p, box.upper, strict=True)):
+            return q
+    raise RuntimeError("no configuration inside the box found")  # pragma: no cover
+
+
+def measure(n_ticks: int = 150, seed: int = 0) -> list[dict]:
+    """One record per (model, margins): p50_us, p99_us (us per filter_tick) and uncertified ticks, for fresh
+    states (q inside the set, dq ~ N(0, 0.5) rad/s, resampled until inside the barrier's set, u_ref uniform in +-0.4 u_max); identification off."""
+    out = []
+    for name, spec in default_specs().items():
+        for margins in ("estimated", "rigorous"):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                f = GeneralSampledFilter(spec, margins=margins, identify=False)
+            rng = np.random.default_rng(seed)
+            ts = []
+            for _ in range(n_ticks):
+                while True:  # a state inside the barrier's set (h_s >= 0 for every face)
+                    q = _inside(spec, rng)
+                    dq = rng.normal(0.0, 0.5, f.n)
+                    m: Any = spec.model
+                    data = f._face_data(q, dq, m.task_point(q), m.task_jacobian(q), m.task_jdot_qdot(q, dq), f.a_b)
+                    if min(d[3] for d in data) >= 0.0:
+                        break
+                u = rng.uniform(-0.4, 0.4, f.n) * f.U
+                t0 = time.perf_counter()
+                f.filter_tick(q.tolist(), dq.tolist(), u.tolist())
+                ts.append(time.perf_counter() - t0)
+            us = np.array(ts) * 1e6
+            out.append({"model": name, "margins": margins, "p50_us": float(np.percentile(us, 50)),
+                        "p99_us": float(np.percentile(us, 99)), "uncertified": int(f.total_uncertified),
+                        "ticks": n_ticks})
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = sys.argv[1:] if argv is None else argv
+    for r in measure(int(args[0]) if args else 150):
+        sys.stdout.write(f"{r['model']:>10} margins={r['margins']:<9} p50 {r['p50_us']:8.0f} us  p99 {r['p99_us']:8.0f} us"
+                         f"  uncertified {r['uncertified']}/{r['ticks']}\n")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
