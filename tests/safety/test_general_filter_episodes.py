@@ -5,7 +5,8 @@ Zero violations is asserted. Zero uncertified ticks (the issue's target) is not 
 general filter: its braking authority is estimated and a few ticks per hundred episodes at the light
 corner (0.1 kg) start just outside the barrier's set (h_s ~ -1e-5) or find no admissible torque; those are
 bounded here (< 1 % of ticks) and reported by ``bench safety``. Longer runs: ``safe-energy-gym bench safety
---envs safe_energy_gym/ChainReach-v0``.
+--envs safe_energy_gym/ChainReach-v0``. The arm with ``margins="rigorous"`` (the default "auto" choice for
+it): zero violations and <= 1 % uncertified ticks asserted (measured: 0), the same episodes unfiltered violate.
 """
 
 from __future__ import annotations
