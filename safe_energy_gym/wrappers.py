@@ -354,7 +354,7 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
                 f"({type(base.torque_filter_batch).__name__}); expected none. close() that wrapper first, or wrap "
                 "a fresh vector env."
             )
-        from .cbf.batch import LoopBatchFilter, make_batch_filter
+        from .cbf.batch import BatchFilter, LoopBatchFilter, make_batch_filter
 
         self.safety_spec: SafetySpec = base.safety_spec
         self.formulation = canonical_formulation(formulation)
@@ -366,6 +366,7 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
 
             sampled_filter_class(self.safety_spec)
         self.backend = backend
+        self.filter: BatchFilter
         if batch == "loop":
             self.filter = LoopBatchFilter(self.formulation, self.safety_spec, base.num_envs, backend=backend,
                                           **filter_kwargs)
@@ -383,14 +384,15 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
                 "removed the safety filter from the env. Create a new wrapper (or gym.make_vec the env again)."
             )
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         """Reset the vector env (it resets the filter of the envs that reset)."""
         self._check_open()
-        obs, info = self.env.reset(seed=seed, options=options)
+        obs, info = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type]  # seed lists: Gymnasium's own API
         self.filter.pop_stats()
         return obs, info
 
-    def step(self, actions: Any):
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every env with every tick's torque filtered; ``info["safety"]`` says what the filter did."""
         self._check_open()
         base: Any = self.env.unwrapped
@@ -432,14 +434,14 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
             info["final_info"] = final
         return obs, rewards, terminated, truncated, info
 
-    def close(self) -> None:
+    def close(self, **kwargs: Any) -> None:
         """Remove the filter from the env's hook and close the env; the wrapper refuses reset/step afterwards."""
         if not self._closed:
             base: Any = self.env.unwrapped
             if getattr(base, "torque_filter_batch", None) is self.filter:
                 base.set_torque_filter_batch(None)
         self._closed = True
-        super().close()
+        super().close(**kwargs)
 
     def __repr__(self) -> str:
         spec = self.safety_spec
@@ -482,16 +484,19 @@ class VectorEpisodeCostWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstru
         if isinstance(safety, dict) and "intervened" in safety:
             self.episode_interventions[mask] += np.asarray(safety["intervened"], dtype=np.int64)[mask]
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Reset the vector env; the totals of the envs that reset start again at 0."""
         mask = None if options is None else options.get("reset_mask")
-        obs, info = self.env.reset(seed=seed, options=options)
+        obs, info = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type]  # seed lists: Gymnasium's own API
         mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         self._zero(mask)
         info = dict(info)
         _put_masked(info, self._totals(), mask)
         return obs, info
 
-    def step(self, actions: Any):
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step the vector env; every env's info gets its episode's totals so far."""
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         N = self.num_envs
         stepped, ended = _step_masks(info, N)
