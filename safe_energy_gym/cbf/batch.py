@@ -149,6 +149,8 @@ BATCH_KERNELS: dict[str, list] = {}
 def make_batch_filter(formulation: str, spec: SafetySpec, n_envs: int, backend: str = "closed-form", **kw) -> BatchFilter:
     """The batched filter for ``formulation`` and ``spec``: a compiled kernel where one is registered for
     this spec (same decisions as the scalar filter), else :class:`LoopBatchFilter`."""
+    from . import sampled_arm, sampled_pendulum  # noqa: F401  (importing them registers their compiled kernels)
+
     formulation = {"energy": "sampled"}.get(formulation, formulation)  # the old name (wrappers.FORMULATION_ALIASES)
     for factory in BATCH_KERNELS.get(formulation, []):
         bf = factory(spec, n_envs, backend, **kw)

@@ -25,7 +25,7 @@ CHAIN = "safe_energy_gym/ChainReach-v0"
 #: (env id, formulation, setting, valid range description): every numeric / flag setting
 SETTINGS = {
     (PEND, "sampled"): {"kappa": "(0, 1)", "lam": "(0, 1]", "h_smooth": "> 0", "eps_d": "[0, 0.1]",
-                        "eps_v": "[0, 1]", "identify": "bool"},
+                        "eps_v": "[0, 1]", "identify": "bool", "probe": "bool"},
     (ARM, "sampled"): {"a_b": "> 0", "lam": "(0, 1]", "h_smooth": "> 0", "eps_d": "[0, 0.1]", "eps_v": "[0, 1]",
                        "drift": "[0, 100]", "identify": "bool", "max_exchange": "int >= 1", "lam_v": "(0, 1]"},
     (CHAIN, "sampled"): {"a_b": "> 0", "kappa": "(0, 1]", "lam": "(0, 1]", "h_smooth": "> 0", "eps_d": ">= 0",
