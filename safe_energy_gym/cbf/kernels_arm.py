@@ -268,7 +268,8 @@ def limits(cfg, faces, box, q1, q2, w1, w2, act):
         f = functional(sig * Jk0, sig * Jk1, sig * jdk, oc, H0, H1, E0, E1)
         for j in range(6):
             act[n, j] = f[j]
-        s0, s1, s2u = scale_terms(act[n], s2, box, lv)
+        # the row is sigma times the x or y row (sigma = +-1 flips signs exactly): the same scale terms
+        s0, s1, s2u = (tx0, tx1, tx2) if k == 0 else (ty0, ty1, ty2)
         if a_star - e_box >= s0 + s1 * cfg[C_U0] + s2u * cfg[C_U1]:
             continue  # cannot bind for any torque in the box and any mass
         act[n, 6], act[n, 7], act[n, 8], act[n, 9], act[n, 10], act[n, 11] = a_star, t0, t1, t2, ka, kb
