@@ -326,3 +326,39 @@ def test_rigorous_margins_never_certify_a_tick_that_leaves_the_barrier_set_at_th
         for _kind, k, _j, sig, bound in f.faces:
             dd, vv = sig * (bound - p1[k]), sig * v1[k]
             assert dd - f.eps_d - max(vv, 0.0) ** 2 / (2 * f.a_b) >= 0.0
+
+
+def test_rigorous_certified_arm_ticks_keep_every_face_budget_at_the_corner_scales_by_fine_step_simulation():
+    """The arm under margins='rigorous' (the 'auto' choice): states near the box faces at speeds up to what the
+    barrier allows, reference torques up to the full actuator box; every certified tick, simulated at the four
+    corners of the scale box, keeps the tip inside the box and every face's budget h_s >= 0 at the tick end."""
+    arm_box = PositionLimits((-0.4, 0.8), (0.4, 1.6))
+    model = TwoLinkArm()
+    f = GeneralSampledFilter(SafetySpec(model, arm_box, (0.1, 10.0), 1e-3, (1e3, 1e3)), identify=False,
+                             a_b=6.560819002656115)
+    assert f.margins == "rigorous"
+    rng = np.random.default_rng(28)
+    n_cert = 0
+    for _ in range(20000):
+        if n_cert >= 10:
+            break
+        q = np.array([rng.uniform(0.3, 2.8), rng.uniform(-1.0, 1.0)])
+        p = model.task_point(q)
+        dist = min(min(b - v, v - a) for a, v, b in zip(arm_box.lower, p, arm_box.upper, strict=True))
+        if not 0.0 < dist < 0.12:
+            continue
+        dq = rng.normal(size=2)
+        dq *= rng.uniform(0.0, 1.0) * math.sqrt(2 * f.a_b * dist) / np.linalg.norm(model.task_jacobian(q) @ dq)
+        unc = f.total_uncertified
+        u = np.array(f.filter_tick(q.tolist(), dq.tolist(), (rng.uniform(-1, 1, 2) * 1e3).tolist()))
+        if f.total_uncertified > unc:
+            continue
+        n_cert += 1
+        for s in itertools.product((0.1, 10.0), repeat=2):
+            d_min, x = _fine_tick(model, q, dq, u, np.array(s), 1e-3, arm_box)
+            assert d_min > 0.0
+            p1, v1 = model.task_point(x[:2]), model.task_jacobian(x[:2]) @ x[2:]
+            for _kind, k, _j, sig, bound in f.faces:
+                dd, vv = sig * (bound - p1[k]), sig * v1[k]
+                assert dd - f.eps_d - max(vv, 0.0) ** 2 / (2 * f.a_b) >= -1e-9
+    assert n_cert >= 8
