@@ -212,17 +212,17 @@ class GymnasiumVecEnv(VecEnv):
                         "finished envs has no infos['final_obs']; fix the vector env's step."
                     )
                 final_info = split_vector_infos(infos.get("final_info", {}), self.num_envs)
-                for i in done_idx:
+                for i in done_idx.tolist():
                     terminal[i] = (_obs_row(final_obs, i) if isinstance(final_obs, (dict, tuple))
                                    else _obs_copy(final_obs[i]))
                     self.reset_infos[i] = per_env[i]
                     per_env[i] = final_info[i]
             else:  # NEXT_STEP / DISABLED: reset the finished envs now, so SB3 never sees a reset step
-                for i in done_idx:
+                for i in done_idx.tolist():
                     terminal[i] = _obs_row(obs, i)
                 obs, reset_infos = self.venv.reset(options={"reset_mask": dones.copy()})
                 reset_rows = split_vector_infos(reset_infos, self.num_envs)
-                for i in done_idx:
+                for i in done_idx.tolist():
                     self.reset_infos[i] = reset_rows[i]
         self._record(rewards, dones, per_env)
         for i, info in enumerate(per_env):
@@ -294,7 +294,7 @@ class GymnasiumVecEnv(VecEnv):
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
         base = self._per_env(f"set_attr({attr_name!r})")
-        idx = self._get_indices(indices)
+        idx = list(self._get_indices(indices))
         current = list(base.get_attr(attr_name)) if len(idx) < self.num_envs else [None] * self.num_envs
         for i in idx:
             current[i] = value
@@ -325,7 +325,7 @@ class GymnasiumVecEnv(VecEnv):
         frames = self.venv.render()
         if frames is None:
             return [None for _ in range(self.num_envs)]
-        return list(frames)
+        return [np.asarray(f) for f in frames]
 
 
 def has_vector_entry_point(env_id: str) -> bool:
@@ -349,10 +349,11 @@ def make_vector_env(env_id: str, n_envs: int, **env_kwargs: Any) -> gym.vector.V
             f"{env_id} has no vector_entry_point (no native vector env); use SB3's DummyVecEnv of scalar envs "
             "(train --vec dummy) or gym.make_vec(..., vectorization_mode='sync')."
         )
-    creator = spec.vector_entry_point
+    creator: Any = spec.vector_entry_point
     if isinstance(creator, str):
         creator = load_env_creator(creator)
     kwargs = dict(env_kwargs)
+    params: Any
     try:
         params = inspect.signature(creator).parameters
     except (TypeError, ValueError):
