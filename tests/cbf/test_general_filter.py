@@ -237,6 +237,18 @@ def _fine_tick(model, q, dq, u, s, dt, box, n=50):
     return d_min, x
 
 
+def _near_face_state(rng, model, box, q, a_b, max_dist):
+    """(q, dq) with the task point within max_dist (m) of the box's nearest face and a task speed up to what
+    the barrier allows there (sqrt(2 a_b d)), or None if q is not that close."""
+    p = model.task_point(q)
+    dist = min(min(b - v, v - a) for a, v, b in zip(box.lower, p, box.upper, strict=True))
+    if not 0.0 < dist < max_dist:
+        return None
+    dq = rng.normal(size=model.n)
+    dq *= rng.uniform(0.0, 1.0) * math.sqrt(2 * a_b * dist) / np.linalg.norm(model.task_jacobian(q) @ dq)
+    return q, dq
+
+
 @pytest.mark.parametrize("link", ["rod", "point"])
 def test_certified_ticks_keep_every_face_budget_at_the_corner_scales_by_fine_step_simulation(link):
     """Independent check of `certified` (the margins of the default formulation are estimated, so this
@@ -250,13 +262,10 @@ def test_certified_ticks_keep_every_face_budget_at_the_corner_scales_by_fine_ste
         if n_cert >= 12:
             break
         f.reset()
-        q = rng.uniform(JL.lower, JL.upper)
-        p = model.task_point(q)
-        dist = min(min(b - v, v - a) for a, v, b in zip(BOX.lower, p, BOX.upper, strict=True))
-        if not 0.0 < dist < 0.08:
+        st = _near_face_state(rng, model, BOX, rng.uniform(JL.lower, JL.upper), f.a_b, 0.08)
+        if st is None:
             continue
-        dq = rng.normal(size=3)
-        dq *= rng.uniform(0.0, 1.0) * math.sqrt(2 * f.a_b * dist) / np.linalg.norm(model.task_jacobian(q) @ dq)
+        q, dq = st
         unc = f.total_uncertified
         u = np.array(f.filter_tick(q.tolist(), dq.tolist(), rng.uniform(-1, 1, 3) * np.array(U3)))
         if f.total_uncertified > unc:
@@ -342,13 +351,10 @@ def test_rigorous_certified_arm_ticks_keep_every_face_budget_at_the_corner_scale
     for _ in range(20000):
         if n_cert >= 10:
             break
-        q = np.array([rng.uniform(0.3, 2.8), rng.uniform(-1.0, 1.0)])
-        p = model.task_point(q)
-        dist = min(min(b - v, v - a) for a, v, b in zip(arm_box.lower, p, arm_box.upper, strict=True))
-        if not 0.0 < dist < 0.12:
+        st = _near_face_state(rng, model, arm_box, np.array([rng.uniform(0.3, 2.8), rng.uniform(-1.0, 1.0)]), f.a_b, 0.12)
+        if st is None:
             continue
-        dq = rng.normal(size=2)
-        dq *= rng.uniform(0.0, 1.0) * math.sqrt(2 * f.a_b * dist) / np.linalg.norm(model.task_jacobian(q) @ dq)
+        q, dq = st
         unc = f.total_uncertified
         u = np.array(f.filter_tick(q.tolist(), dq.tolist(), (rng.uniform(-1, 1, 2) * 1e3).tolist()))
         if f.total_uncertified > unc:
