@@ -215,9 +215,6 @@ def test_a_bad_batch_filter_output_raises_a_clear_error(bad):
         env.step(np.zeros((2, 1), np.float32))
 
 
-@pytest.mark.xfail(strict=True, reason="the compiled pendulum batch filter has no free_ticks_batch / masked "
-                   "filter_batch, so the vector env cannot honour the scalar filter's tick skip (its identification "
-                   "restarts): remove this mark once it has")
 def test_compiled_pendulum_batch_filter_takes_the_scalar_env_decisions():
     plan = _plans(PEND, 1, seed=2)
     venv = VectorEnergyCBFSafetyWrapper(native(PEND, len(plan)))

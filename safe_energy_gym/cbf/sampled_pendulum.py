@@ -475,12 +475,14 @@ class BatchSampledPendulumFilter(BatchFilter):
                 check_batch(a, self.n_envs, 1, name)  # raises, naming the env and the fix
         return q, dq, u_ref
 
-    def filter_batch(self, q, dq, u_ref, active=None) -> np.ndarray:
+    def filter_batch(self, q, dq, u_ref, active=None, mask=None) -> np.ndarray:
         """Torques (N m, shape (N, 1)) for states q, dq (rad, rad/s) and references u_ref (N m), each (N, 1).
 
-        active (optional, (N,) bool): False for the envs inside a block of ticks granted by
-        :meth:`free_ticks` (their clipped reference passes and nothing is counted again), as the scalar
-        env's actuator loop skips ``filter_tick`` there."""
+        active (optional, (N,) bool; ``mask`` is the vector env's name for it): False for the envs inside a
+        block of ticks granted by :meth:`free_ticks` (their clipped reference passes and nothing is counted
+        again), as the scalar env's actuator loop skips ``filter_tick`` there."""
+        if active is None:
+            active = mask
         q, dq, u_ref = self._checked(q, dq, u_ref)
         if active is None:
             active = self._all_active
@@ -504,6 +506,11 @@ class BatchSampledPendulumFilter(BatchFilter):
         K.free_batch(self._P, self.S, q, dq, u_ref, int(n), granted, st.ticks, st.intervened, st.peak_torque,
                      self._last_u, self._last_ref)
         return granted
+
+    def free_ticks_batch(self, q, dq, u_ref, n: int) -> np.ndarray:
+        """:meth:`free_ticks` under the name the vector env's actuator loop looks for
+        (:mod:`safe_energy_gym.envs.vector`)."""
+        return self.free_ticks(q, dq, u_ref, n)
 
     def pop_stats(self) -> BatchStats:
         """Per-env counters since the last call (as :meth:`SafetyFilter.pop_stats`, env by env)."""

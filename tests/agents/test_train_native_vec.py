@@ -173,16 +173,7 @@ def _native_available_or_skip(env_id: str) -> None:
         pytest.skip(f"gym.make_vec({env_id}, vectorization_mode='vector_entry_point') raises: {exc!r}")
 
 
-#: The scalar pendulum env skips the filter for a step it proves free (SampledPendulumFilter.free_ticks, which
-#: also restarts the identification), the native vector env calls the batched filter at every tick: the
-#: identified scale box, hence later filtered torques, differ (by ~3e-3 N m at seed 3), so the runs differ
-#: after the first such step. Strict: remove the mark once the vector env honours free_ticks.
-_FREE_TICKS = pytest.mark.xfail(strict=True, reason="the native pendulum vector env does not honour the scalar "
-                                "filter's free_ticks skip (identification restarts differ)")
-
-
-@pytest.mark.parametrize(("env", "safety"), [("arm", "sampled"), ("pendulum", "none"),
-                                             pytest.param("pendulum", "sampled", marks=_FREE_TICKS)])
+@pytest.mark.parametrize(("env", "safety"), [("arm", "sampled"), ("pendulum", "none"), ("pendulum", "sampled")])
 def test_seeded_training_on_the_native_vector_env_equals_the_dummy_vec_env_run(cli, tmp_path, env, safety):
     """Same seed, same config: the native vector env (batched physics and filter) and DummyVecEnv of scalar envs
     train the same policy weights, with the same summary (safety counts, h_min, returns) and Monitor episodes."""
