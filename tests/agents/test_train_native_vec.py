@@ -162,15 +162,12 @@ def test_bench_train_n_envs_times_native_and_dummy_and_the_filtered_runs_never_v
 
 
 def _native_available_or_skip(env_id: str) -> None:
+    """The bundled ids all have a native vector env: a missing one is a failure, never a skip."""
     from safe_energy_gym.agents.vec_env import has_vector_entry_point, make_vector_env
 
     safe_energy_gym.register_envs()
-    if not has_vector_entry_point(env_id):
-        pytest.skip(f"{env_id} has no vector_entry_point yet")
-    try:
-        make_vector_env(env_id, 2).close()
-    except Exception as exc:  # skip only while it raises (then it is still being built)
-        pytest.skip(f"gym.make_vec({env_id}, vectorization_mode='vector_entry_point') raises: {exc!r}")
+    assert has_vector_entry_point(env_id), f"{env_id} has no vector_entry_point"
+    make_vector_env(env_id, 2).close()
 
 
 @pytest.mark.parametrize(("env", "safety"), [("arm", "sampled"), ("pendulum", "none"), ("pendulum", "sampled")])

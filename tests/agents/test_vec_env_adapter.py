@@ -180,15 +180,11 @@ def test_split_vector_infos_honours_masks_nested_dicts_and_shared_values():
 
 
 def _native_or_skip(env_id: str, n: int, **kwargs):
-    """The native vector env of ``env_id``; skip while ``gym.make_vec(..., "vector_entry_point")`` raises."""
+    """The native vector env of ``env_id`` (every bundled id has one: a missing one fails, never skips)."""
     from safe_energy_gym.agents.vec_env import make_vector_env
 
-    if not has_vector_entry_point(env_id):
-        pytest.skip(f"{env_id} has no vector_entry_point yet (the native vector envs are being added)")
-    try:
-        return make_vector_env(env_id, n, **kwargs)
-    except Exception as exc:  # skip only while it raises (then it is still being built)
-        pytest.skip(f"gym.make_vec({env_id}, vectorization_mode='vector_entry_point') raises: {exc!r}")
+    assert has_vector_entry_point(env_id), f"{env_id} has no vector_entry_point"
+    return make_vector_env(env_id, n, **kwargs)
 
 
 @pytest.mark.parametrize(("env_id", "mode"), [(PENDULUM_ID, AutoresetMode.SAME_STEP), (PENDULUM_ID, AutoresetMode.NEXT_STEP),
