@@ -60,7 +60,9 @@ class RobotEnv(gym.Env):
         mass_range: (m_min, m_max) kg; each episode draws each link's mass log-uniformly from it.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (pygame).
         agent_hz: agent steps per second (50). tick_hz: actuator ticks per second (1000); a multiple of
-            agent_hz. physics_substeps: RK4 steps per tick (1).
+            agent_hz. physics_substeps: RK4 steps per tick (default: as many as keep the RK4 step <= 1 ms,
+            i.e. 1 at 1 kHz and above, tick_dt / 1 ms below: the plant's accuracy does not degrade with the
+            actuator rate).
         u_agent: the agent's torque authority, N m (scalar or one per joint): action +-1 -> +-u_agent.
         u_max: the actuator limit, N m (scalar or one per joint): what reaches the plant is clipped to it.
         gravity: g in m/s^2 (>= 0; 0 for energy-conservation checks).
@@ -93,7 +95,7 @@ class RobotEnv(gym.Env):
         render_mode: str | None = None,
         agent_hz: int = 50,
         tick_hz: int = 1000,
-        physics_substeps: int = 1,
+        physics_substeps: int | None = None,
         u_agent=None,
         u_max=None,
         gravity: float = 9.81,
@@ -116,6 +118,8 @@ class RobotEnv(gym.Env):
                 f"tick_hz / agent_hz: got tick_hz={tick_hz!r}, agent_hz={agent_hz!r}; expected tick_hz to be a "
                 f"multiple of agent_hz (e.g. tick_hz={self.agent_hz * max(1, round(self.tick_hz / self.agent_hz))})."
             )
+        if physics_substeps is None:  # RK4 step <= 1 ms whatever the actuator rate
+            physics_substeps = max(1, math.ceil(1000.0 / self.tick_hz - 1e-9))
         self.physics_substeps = _check_int(physics_substeps, "physics_substeps")
         self.ticks_per_step = self.tick_hz // self.agent_hz
         self.tick_dt = 1.0 / self.tick_hz

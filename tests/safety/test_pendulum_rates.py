@@ -190,18 +190,23 @@ def test_low_rates_probe_until_the_identified_interval_is_proven(rate):
         assert f.stats.uncertified == 0
 
 
-@pytest.mark.parametrize("rate", (1000, 100, 50))
-def test_identified_interval_always_holds_the_true_mass_in_env_episodes(rate):
-    """Through the env's own plant (one RK4 step per tick: the coarsest plant, where (ID) is not exact
-    and ``ID_REL`` must cover the difference), after every agent step of adversarial episodes."""
+@pytest.mark.parametrize("every_tick", (False, True), ids=("free-ticks", "every-tick"))
+@pytest.mark.parametrize(("rate", "substeps"), ((1000, None), (100, None), (50, None), (100, 1), (50, 1)))
+def test_identified_interval_always_holds_the_true_mass_in_env_episodes(rate, substeps, every_tick):
+    """Through the env's own plant, after every agent step of adversarial episodes: its default plant (RK4 step
+    <= 1 ms) and the coarsest one (one RK4 step per tick, where (ID) is not exact and ``ID_REL`` must cover the
+    difference); with the env's free-tick skip, and with the filter seeing every tick (as through a foreign
+    env's wrapper)."""
     from safe_energy_gym.bench.episodes import episode_plan
 
     for constraint in ("position", "velocity"):
-        env = make_env(PEND, constraint, "none", tick_hz=rate)
+        env = make_env(PEND, constraint, "none", tick_hz=rate, physics_substeps=substeps)
         spec = env.unwrapped.safety_spec
         for mass, pol, seed in episode_plan(2, list(POLICIES), seed=3):
             f = make_filter("sampled", spec)
             env.unwrapped.set_torque_filter(f)
+            if every_tick:
+                env.unwrapped._filter_free = None  # the env's skip off: the filter sees every tick
             p = make_policy(pol)
             p.reset(np.random.default_rng(seed))
             env.reset(seed=seed, options={"mass": mass})
