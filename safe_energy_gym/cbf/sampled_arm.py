@@ -462,6 +462,13 @@ class SampledArmBatchFilter(_ArmSettings, BatchFilter):
         K.arm_batch_tick(self._cfg, self._st, self._work, q, dq, u_ref, self._res, self._counts, self._flags)
         return self._res[:, :2].copy()
 
+    def kernel_arrays(self) -> tuple:
+        """The arrays :func:`.kernels_arm.arm_batch_tick` reads and writes besides its inputs, in its
+        argument order: (cfg, st, work, res, counts, flags) (live: a compiled caller that runs whole agent
+        steps, e.g. :func:`safe_energy_gym.envs.vector_kernels.arm_fused_step`, updates this filter through
+        them; fetch them again after :meth:`pop_stats`, which starts new counters)."""
+        return self._cfg, self._st, self._work, self._res, self._counts, self._flags
+
     def pop_stats(self) -> BatchStats:
         c, r = self._counts, self._res
         ticked = c[:, :1] > 0

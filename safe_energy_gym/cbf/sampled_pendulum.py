@@ -512,6 +512,16 @@ class BatchSampledPendulumFilter(BatchFilter):
         (:mod:`safe_energy_gym.envs.vector`)."""
         return self.free_ticks(q, dq, u_ref, n)
 
+    def kernel_arrays(self) -> tuple:
+        """The arrays :func:`.kernels_pendulum.filter_batch` reads and writes, in its argument order after
+        the inputs: (P, S, certified, intervened, ticks, intervened ticks, uncertified, peak_torque,
+        peak_command, last_u, last_ref) (live: a compiled caller that runs whole agent steps, e.g.
+        :func:`safe_energy_gym.envs.vector_kernels.pendulum_fused_step`, updates this filter through them;
+        fetch them again after :meth:`pop_stats`, which starts new counters)."""
+        st = self._stats
+        return (self._P, self.S, self.certified, self.intervened, st.ticks, st.intervened, st.uncertified,
+                st.peak_torque, st.peak_command, self._last_u, self._last_ref)
+
     def pop_stats(self) -> BatchStats:
         """Per-env counters since the last call (as :meth:`SafetyFilter.pop_stats`, env by env)."""
         st = self._stats

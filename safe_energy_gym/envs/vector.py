@@ -44,6 +44,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..cbf.batch import LoopBatchFilter
+from ..cbf.sampled_arm import SampledArmBatchFilter
+from ..cbf.sampled_pendulum import BatchSampledPendulumFilter
 from ..errors import InvalidInputError, InvalidParameterError, NonFiniteStateError
 from . import vector_kernels as K
 from .arm_reach import ArmReachEnv
@@ -347,29 +349,64 @@ class RobotVectorEnv(VectorEnv):
 
     def _advance(self, a: np.ndarray, active: np.ndarray):
         """Run one agent step of ticks on the ``active`` envs; returns (h_min, violation ticks, saturated
-        ticks), each (N,)."""
+        ticks), each (N,). With a compiled batch filter the robot's fused kernel runs the whole step in one
+        call (:meth:`_fused_step`); otherwise, or from where it stopped, the Python tick loop
+        (:meth:`_advance_ticks`) calls the filter and the physics tick by tick."""
         N = self.num_envs
         u_ref = a * self.u_agent
         h_min = self._h_last.copy()
         viol = np.zeros(N, dtype=np.int64)
         sat = np.zeros(N, dtype=np.int64)
-        run = type(self).RUN_BATCH
         bf = self._filter
         if bf is None:
-            run(self._q, self._dq, self._masses, u_ref, self._p, self.ticks_per_step, active, self._u_last,
-                sat, viol, h_min, self._h_last)
+            type(self).RUN_BATCH(self._q, self._dq, self._masses, u_ref, self._p, self.ticks_per_step, active,
+                                 self._u_last, sat, viol, h_min, self._h_last)
             return h_min, viol, sat
         T = self.ticks_per_step
-        free = self._free_ticks(bf, u_ref, T, active)
+        stop = self._fused_step(bf, u_ref, active, h_min, viol, sat)
+        if stop is None or stop == -1:  # no fused kernel, or non-finite inputs: the Python loop (it raises)
+            self._advance_ticks(bf, u_ref, active, h_min, viol, sat)
+        elif stop < -1:  # the filter returned a non-finite torque at tick -(stop + 2)
+            self._checked(self._fused_torque)
+            raise AssertionError("fused step: non-finite torque reported but not found")  # pragma: no cover
+        elif stop < T:  # a filter call at tick `stop` would get a non-finite state: resume there (it raises)
+            self._advance_ticks(bf, u_ref, active, h_min, viol, sat, start=stop, free=self._fused_free, resume=True)
+        return h_min, viol, sat
+
+    def _fused_step(self, bf, u_ref: np.ndarray, active: np.ndarray, h_min: np.ndarray, viol: np.ndarray,
+                    sat: np.ndarray) -> int | None:
+        """The whole agent step in one compiled call when ``bf`` is a batch filter this robot has a fused
+        kernel for (:mod:`.vector_kernels`: ``*_fused_step``); returns that kernel's stop code (T: done), or
+        None (no fused kernel: the Python tick loop runs). Subclasses override it. Sets
+        ``_fused_torque`` (the filter's last output, (N, n)) and ``_fused_free`` (the granted free ticks, or
+        None) for the resume."""
+        return None
+
+    def _fused_work(self, key: str, shape: tuple, dtype=np.float64) -> np.ndarray:
+        """A work array of the fused kernels, allocated once per env."""
+        arrs = self.__dict__.setdefault("_fused_arrays", {})
+        a = arrs.get(key)
+        if a is None:
+            a = arrs[key] = np.zeros(shape, dtype=dtype)
+        return a
+
+    def _advance_ticks(self, bf, u_ref: np.ndarray, active: np.ndarray, h_min: np.ndarray, viol: np.ndarray,
+                       sat: np.ndarray, start: int = 0, free: np.ndarray | None = None, resume: bool = False) -> None:
+        """The Python tick loop: the filter at every tick, honouring a free-tick skip the filter offers;
+        ``resume``: from tick ``start`` of a step whose free ticks (``free``, or None) were already granted."""
+        run = type(self).RUN_BATCH
+        T = self.ticks_per_step
+        if not resume:
+            free = self._free_ticks(bf, u_ref, T, active)
         if free is None:
-            for _ in range(T):
+            for _ in range(start, T):
                 u = self._checked(bf.filter_batch(self._q, self._dq, u_ref))
                 run(self._q, self._dq, self._masses, u, self._p, 1, active, self._u_last, sat, viol, h_min,
                     self._h_last)
-            return h_min, viol, sat
+            return
         # the filter skips the first free[i] ticks of env i (it accounts them itself): the reference is
         # held there, as in the scalar env; the other ticks are filtered env by env
-        t = 0
+        t = start
         while t < T:
             need = active & (free <= t)
             if not need.any():
@@ -381,7 +418,6 @@ class RobotVectorEnv(VectorEnv):
             u = self._filter_some(bf, need, u_ref)
             run(self._q, self._dq, self._masses, u, self._p, 1, active, self._u_last, sat, viol, h_min, self._h_last)
             t += 1
-        return h_min, viol, sat
 
     def _checked(self, u) -> np.ndarray:
         """A batch filter's output as a finite (N, n) float64 array, else InvalidInputError."""
@@ -511,6 +547,21 @@ class PendulumVectorEnv(RobotVectorEnv):
     def _target_dim(self) -> int:
         return 1
 
+    def _fused_step(self, bf, u_ref, active, h_min, viol, sat):
+        """:func:`.vector_kernels.pendulum_fused_step` when ``bf`` is the compiled
+        :class:`~safe_energy_gym.cbf.sampled_pendulum.BatchSampledPendulumFilter` (free ticks included)."""
+        if type(bf) is not BatchSampledPendulumFilter:
+            return None
+        N = self.num_envs
+        granted = self._fused_work("granted", (N,), np.int64)
+        need = self._fused_work("need", (N,), np.bool_)
+        out = self._fused_work("out", (N, 1))
+        self._fused_torque, self._fused_free = out, granted
+        P, S, *stats = bf.kernel_arrays()
+        return K.pendulum_fused_step(P, S, self._q, self._dq, self._masses, u_ref, self._p, self.ticks_per_step,
+                                     active, self._u_last, sat, viol, h_min, self._h_last, granted, need, out,
+                                     self._fused_work("u", (N, 1)), *stats)
+
 
 class ArmReachVectorEnv(RobotVectorEnv):
     """N :class:`~.arm_reach.ArmReachEnv` (``safe_energy_gym/ArmReach-v0``), batched."""
@@ -518,6 +569,17 @@ class ArmReachVectorEnv(RobotVectorEnv):
     SCALAR_CLS = ArmReachEnv
     RUN_BATCH = staticmethod(K.arm_run_batch)
     TASK_BATCH = staticmethod(K.arm_task_batch)
+
+    def _fused_step(self, bf, u_ref, active, h_min, viol, sat):
+        """:func:`.vector_kernels.arm_fused_step` when ``bf`` is the compiled
+        :class:`~safe_energy_gym.cbf.sampled_arm.SampledArmBatchFilter`."""
+        if type(bf) is not SampledArmBatchFilter:
+            return None
+        cfg, st, work, res, counts, flags = bf.kernel_arrays()
+        self._fused_torque, self._fused_free = res[:, :2], None
+        return K.arm_fused_step(cfg, st, work, self._q, self._dq, self._masses, u_ref, self._p, self.ticks_per_step,
+                                active, self._u_last, sat, viol, h_min, self._h_last, res, counts, flags,
+                                self._fused_work("u", (self.num_envs, 2)))
 
 
 class ChainReachVectorEnv(RobotVectorEnv):

@@ -25,6 +25,8 @@ import math
 
 import numpy as np
 
+from ..cbf import kernels_arm as KA
+from ..cbf import kernels_pendulum as KP
 from ..cbf._jit import njit
 
 # ---------------------------------------------------------------------------------------------------- common
@@ -523,8 +525,79 @@ def chain_task_batch(q, dq, targets, a, idx, tp, obs, rew, succ):
         succ[i] = ok
 
 
+# ---------------------------------------------------------------------------------------------------- fused agent steps
+# The vector env's whole agent step with a compiled batch filter in one call: the same sequence of calls
+# as the env's Python tick loop (RobotVectorEnv._advance_ticks) over the same compiled functions (the
+# filter's batch tick of cbf/kernels_*.py, the physics batch loop above), so every observable (states,
+# torques, h, counters, the filter's identification and statistics) is bit-identical. Each returns T when
+# the step completed; otherwise the tick t at which a filter call would have been given a non-finite
+# state (the caller resumes its Python loop there, which raises the filter's own error), -1 before the
+# pendulum's free-tick grant, or -(2 + t) when the filter returned a non-finite torque at tick t.
+
+
+@njit
+def pendulum_fused_step(P, S, q, dq, m, u_ref, p, T, active, u_last, sat, viol, h_min, h_last, granted, need,
+                        out, u, certified, intervened_now, ticks, intervened, uncertified, peak_torque,
+                        peak_command, last_u, last_ref) -> int:
+    """One agent step of ``T`` ticks of N pendulums under the compiled sampled filter
+    (:func:`.kernels_pendulum.free_batch`, then, unless every active env got its ticks free,
+    :func:`.kernels_pendulum.filter_batch` on the envs ``need = active & (granted <= t)`` and
+    :func:`pendulum_run_batch` tick by tick; the granted envs hold their reference, and ticks no active env
+    needs filtered run in one physics call). Arrays (N, 1) or (N,)
+    as those functions take them (rad, rad/s, N m, kg); ``granted``, ``need``, ``out``, ``u`` are work
+    arrays written here. Returns T, or where it stopped (see above)."""
+    N = q.shape[0]
+    if not KP.all_finite(q, dq, u_ref):
+        return -1
+    KP.free_batch(P, S, q, dq, u_ref, T, granted, ticks, intervened, peak_torque, last_u, last_ref)
+    t = 0
+    while t < T:
+        any_need = False
+        k = T  # the reference is held until the first tick some active env needs filtered
+        for i in range(N):
+            need[i] = active[i] and granted[i] <= t
+            any_need = any_need or need[i]
+            if active[i] and granted[i] < k:
+                k = granted[i]
+        if not any_need:
+            pendulum_run_batch(q, dq, m, u_ref, p, k - t, active, u_last, sat, viol, h_min, h_last)
+            t = k
+            continue
+        if not KP.all_finite(q, dq, u_ref):
+            return t
+        KP.filter_batch(P, S, q, dq, u_ref, need, out, certified, intervened_now, ticks, intervened, uncertified,
+                        peak_torque, peak_command, last_u, last_ref)
+        for i in range(N):
+            if not math.isfinite(out[i, 0]):
+                return -(2 + t)
+            u[i, 0] = out[i, 0] if need[i] else u_ref[i, 0]
+        pendulum_run_batch(q, dq, m, u, p, 1, active, u_last, sat, viol, h_min, h_last)
+        t += 1
+    return T
+
+
+@njit
+def arm_fused_step(cfg, st, work, q, dq, m, u_ref, p, T, active, u_last, sat, viol, h_min, h_last, res, counts,
+                   flags, u) -> int:
+    """One agent step of ``T`` ticks of N arms under the compiled sampled filter: per tick
+    :func:`.kernels_arm.arm_batch_tick` on every env, then :func:`arm_run_batch` on the active ones.
+    Arrays as those functions take them; ``u`` (N, 2) is a work array. Returns T, or where it stopped."""
+    N = q.shape[0]
+    for t in range(T):
+        if KA.first_non_finite(q, dq, u_ref) >= 0:
+            return t
+        KA.arm_batch_tick(cfg, st, work, q, dq, u_ref, res, counts, flags)
+        for i in range(N):
+            if not (math.isfinite(res[i, 0]) and math.isfinite(res[i, 1])):
+                return -(2 + t)
+            u[i, 0] = res[i, 0]
+            u[i, 1] = res[i, 1]
+        arm_run_batch(q, dq, m, u, p, 1, active, u_last, sat, viol, h_min, h_last)
+    return T
+
+
 __all__ = [
-    "all_finite", "arm_acc", "arm_h", "arm_run", "arm_run_batch", "chain_acc", "chain_h", "chain_params", "chain_run",
-    "chain_run_batch", "chain_task", "chain_task_batch", "chain_tip", "clip_torque", "pendulum_h", "pendulum_run",
+    "all_finite", "arm_acc", "arm_fused_step", "arm_h", "arm_run", "arm_run_batch", "chain_acc", "chain_h", "chain_params", "chain_run",
+    "chain_run_batch", "chain_task", "chain_task_batch", "chain_tip", "clip_torque", "pendulum_fused_step", "pendulum_h", "pendulum_run",
     "pendulum_run_batch", "pendulum_task", "pendulum_task_batch", "arm_task", "arm_task_batch", "wrap_angle",
 ]
