@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from vector_infos import assert_infos_equal
 
 import safe_energy_gym  # noqa: F401  (registers the ids)
 from safe_energy_gym import EnergyCBFSafetyWrapper, VectorEnergyCBFSafetyWrapper
@@ -22,9 +23,6 @@ from safe_energy_gym.errors import InvalidParameterError, SafeEnergyGymError, Wr
 PEND = "safe_energy_gym/Pendulum-v0"
 ARM = "safe_energy_gym/ArmReach-v0"
 TOL = 1e-12
-#: added to scalar envs' infos at the time limit once rl_zoo3 is imported in the process (its gym patch
-#: replaces gymnasium's TimeLimit); the native vector env has no such wrapper
-RL_ZOO_KEYS = ("TimeLimit.truncated", "_TimeLimit.truncated")
 #: the batch filter whose decisions equal the scalar env's: the pendulum's compiled kernel has no tick
 #: skip (free_ticks) yet, so its identification differs from the scalar env's; N scalar filters honour it
 BATCH = {PEND: "loop", ARM: "auto"}
@@ -34,24 +32,6 @@ SAFETY_KEYS = {"intervened", "intervention_ticks", "u_agent", "u_applied", "cert
 
 def native(env_id, n, **kw):
     return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
-
-
-def assert_infos_equal(a, b, path="info"):
-    b = {k: v for k, v in b.items() if k not in RL_ZOO_KEYS}
-    assert set(a) == set(b), f"{path}: keys differ: {set(a) ^ set(b)}"
-    for k, vb in b.items():
-        va = a[k]
-        if isinstance(vb, dict):
-            assert_infos_equal(va, vb, f"{path}[{k!r}]")
-        elif vb.dtype == object:
-            for x, y in zip(va, vb, strict=True):
-                if isinstance(y, np.ndarray):
-                    np.testing.assert_allclose(x, y, rtol=0, atol=TOL, err_msg=f"{path}[{k!r}]")
-                else:
-                    assert x == y, f"{path}[{k!r}]: {x!r} != {y!r}"
-        else:
-            assert va.shape == vb.shape and va.dtype == vb.dtype, f"{path}[{k!r}]: {va.dtype}{va.shape} vs {vb.dtype}{vb.shape}"
-            np.testing.assert_allclose(va.astype(float), vb.astype(float), rtol=0, atol=TOL, err_msg=f"{path}[{k!r}]")
 
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])

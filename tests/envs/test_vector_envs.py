@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from vector_infos import assert_infos_equal
 
 import safe_energy_gym  # noqa: F401  (registers the ids)
 from safe_energy_gym.envs import (
@@ -25,9 +26,6 @@ from safe_energy_gym.errors import InvalidInputError, InvalidParameterError, Non
 IDS = (PENDULUM_ID, ARM_ID, CHAIN_ID)
 CLASSES = {PENDULUM_ID: PendulumVectorEnv, ARM_ID: ArmReachVectorEnv, CHAIN_ID: ChainReachVectorEnv}
 TOL = 1e-12
-#: added to scalar envs' infos at the time limit once rl_zoo3 is imported in the process (its gym patch
-#: replaces gymnasium's TimeLimit); the native vector env has no such wrapper
-RL_ZOO_KEYS = ("TimeLimit.truncated", "_TimeLimit.truncated")
 
 
 def make_native(env_id, n, **kw):
@@ -38,25 +36,6 @@ def make_sync(env_id, n, autoreset_mode=AutoresetMode.NEXT_STEP, max_episode_ste
     steps = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
     return gym.vector.SyncVectorEnv([lambda: gym.make(env_id, **steps, **kw) for _ in range(n)],
                                     autoreset_mode=autoreset_mode)
-
-
-def assert_infos_equal(a, b, path="info"):
-    """Same keys, masks and values (to TOL for floats; object arrays element by element)."""
-    b = {k: v for k, v in b.items() if k not in RL_ZOO_KEYS}
-    assert set(a) == set(b), f"{path}: keys differ: {set(a) ^ set(b)}"
-    for k, vb in b.items():
-        va = a[k]
-        if isinstance(vb, dict):
-            assert_infos_equal(va, vb, f"{path}[{k!r}]")
-        elif vb.dtype == object:
-            for x, y in zip(va, vb, strict=True):
-                if isinstance(y, np.ndarray):
-                    np.testing.assert_allclose(x, y, rtol=0, atol=TOL, err_msg=f"{path}[{k!r}]")
-                else:
-                    assert x == y, f"{path}[{k!r}]: {x!r} != {y!r}"
-        else:
-            assert va.shape == vb.shape and va.dtype == vb.dtype, f"{path}[{k!r}]: {va.dtype}{va.shape} vs {vb.dtype}{vb.shape}"
-            np.testing.assert_allclose(va.astype(float), vb.astype(float), rtol=0, atol=TOL, err_msg=f"{path}[{k!r}]")
 
 
 def run_both(native, sync, steps, seed, rng_seed=0, scale=1.2):
