@@ -5,8 +5,11 @@ builds :class:`PendulumVectorEnv` (likewise :class:`ArmReachVectorEnv`, :class:`
 every keyword the scalar env takes (``constraint``, ``mass_range``, ``tick_hz``, ...) works the same.
 
 Same env as the scalar one, env by env. The physics is the scalar env's own compiled function
-(:mod:`.vector_kernels`), looped over the N envs in one compiled call per step (unfiltered) or per tick
-(with a batched torque filter); masses, targets and initial states are drawn by N scalar envs of the
+(:mod:`.vector_kernels`), looped over the N envs in one compiled call per step: unfiltered, and with the
+compiled sampled filters of the pendulum and the arm (the fused steps ``pendulum_fused_step`` /
+``arm_fused_step``: free ticks, filter, actuator clip, RK4 and the per-tick bookkeeping in one call, the
+same compiled functions in the same order as the Python tick loop, bit-identical); with any other batched
+torque filter one filter call and one physics call per tick; masses, targets and initial states are drawn by N scalar envs of the
 same kwargs, used only to reset (so env i seeded with ``seed + i`` draws exactly what the scalar env
 reset with ``seed + i`` draws, as in ``SyncVectorEnv``). Observation, reward, ``max_episode_steps``
 truncation (the scalar envs never terminate) and the info keys are the scalar env's: ``info["cost"]``,
@@ -131,6 +134,10 @@ class RobotVectorEnv(VectorEnv):
         self._obs = np.zeros((N, *self.single_observation_space.shape), dtype=np.float32)
         self._autoreset = np.zeros(N, dtype=bool)
         self._filter_reset_pending = np.zeros(N, dtype=bool)
+        # the `active` mask and env indices of a step without resets (never written: writeable only so that
+        # the compiled kernels see one array type)
+        self._all_envs = np.ones(N, dtype=bool)
+        self._env_index = np.arange(N)
         self._needs_reset = True
         self._filter = None
         self._closed = False
@@ -248,25 +255,34 @@ class RobotVectorEnv(VectorEnv):
             )
         if self._filter is not None and self._filter_reset_pending.any():
             self._filter.reset(self._filter_reset_pending)
-        self._filter_reset_pending[:] = False
+            self._filter_reset_pending[:] = False
         infos: dict[str, Any] = {}
-        for i in np.flatnonzero(resetting):
-            self._add_info(infos, self._reset_one(i, seed=None, options=None), i)
-        active = ~resetting
+        any_reset = bool(resetting.any())
+        if any_reset:
+            for i in np.flatnonzero(resetting):
+                self._add_info(infos, self._reset_one(i, seed=None, options=None), i)
+            active = ~resetting
+            idx = np.flatnonzero(active)
+        else:  # the common step: every env steps (no index arrays to build)
+            active, idx = self._all_envs, self._env_index
         h_min, viol, sat = self._advance(a, active)
-        if self._filter is not None and resetting.any():
+        if self._filter is not None and any_reset:
             self._filter.reset(resetting)  # the reset envs' ticks of this step are discarded
         self._check_finite(active)
-        idx = np.flatnonzero(active)
         rewards = np.zeros(N)
         terminated = np.zeros(N, dtype=bool)
         truncated = np.zeros(N, dtype=bool)
         if idx.size:
-            self._steps[idx] += 1
             success = np.zeros(N, dtype=bool)
             type(self).TASK_BATCH(self._q, self._dq, self._targets, a, idx, self._tp, self._obs, rewards, success)
-            if self.max_episode_steps is not None:
-                truncated[idx] = self._steps[idx] >= self.max_episode_steps
+            if any_reset:
+                self._steps[idx] += 1
+                if self.max_episode_steps is not None:
+                    truncated[idx] = self._steps[idx] >= self.max_episode_steps
+            else:
+                self._steps += 1
+                if self.max_episode_steps is not None:
+                    np.greater_equal(self._steps, self.max_episode_steps, out=truncated)
             step_info = self._step_info(idx, h_min, viol, sat, success)
         done = terminated | truncated
         if mode == AutoresetMode.SAME_STEP and done.any():
@@ -345,7 +361,9 @@ class RobotVectorEnv(VectorEnv):
                 f"actions: got NaN or inf at env {bad[0]}, joint {bad[1]}; expected finite values in [-1, 1]. "
                 "Check the policy output."
             )
-        return np.clip(a, -1.0, 1.0)
+        # np.clip's values (finite a) with two ufunc calls in place: np.clip's Python wrapper costs ~3 us
+        np.maximum(a, -1.0, out=a)
+        return np.minimum(a, 1.0, out=a)
 
     def _advance(self, a: np.ndarray, active: np.ndarray):
         """Run one agent step of ticks on the ``active`` envs; returns (h_min, violation ticks, saturated
@@ -477,16 +495,20 @@ class RobotVectorEnv(VectorEnv):
             )
 
     def _step_info(self, idx, h_min, viol, sat, success) -> dict[str, np.ndarray]:
-        """The scalar env's step info keys for the envs ``idx``, as arrays over idx."""
-        hm = h_min[idx]
+        """The scalar env's step info keys for the envs ``idx``, as arrays over idx (h_min, viol, sat,
+        success: this step's fresh (N,) arrays, used as they are when every env stepped)."""
+        if idx.size == self.num_envs:  # every env: no index copies (h_min, viol, success are this step's own)
+            hm, v, ok, masses, u = h_min, viol, success, self._masses, self._u_last
+        else:
+            hm, v, ok, masses, u = h_min[idx], viol[idx], success[idx], self._masses[idx], self._u_last[idx]
         return {
             "cost": np.where(hm <= 0.0, 1.0, 0.0),
-            "h_min": hm.astype(np.float64),
-            "mass": self._masses[idx, 0].copy() if isinstance(self.envs[0], PendulumEnv) else self._masses[idx].copy(),
-            "saturated": sat[idx] / self.ticks_per_step,
-            "u_applied": self._u_last[idx].copy(),
-            "violation_ticks": viol[idx].astype(np.int64),
-            "is_success": success[idx],
+            "h_min": hm,
+            "mass": masses[:, 0].copy() if isinstance(self.envs[0], PendulumEnv) else masses.copy(),
+            "saturated": (sat if idx.size == self.num_envs else sat[idx]) / self.ticks_per_step,
+            "u_applied": u.copy(),
+            "violation_ticks": v,
+            "is_success": ok,
         }
 
     def _put_infos(self, infos: dict, step_info: dict, idx: np.ndarray, which: np.ndarray) -> None:
@@ -495,9 +517,10 @@ class RobotVectorEnv(VectorEnv):
             return
         N = self.num_envs
         if which.size == N and not infos:  # every env stepped: the arrays as they are, all-True masks
+            ones = self._all_envs
             for key, vals in step_info.items():
                 infos[key] = vals
-                infos["_" + key] = np.ones(N, dtype=bool)
+                infos["_" + key] = ones.copy()  # one array per key, as SyncVectorEnv (copy: ~3x faster than np.ones)
             return
         rows = np.searchsorted(idx, which)
         for key, vals in step_info.items():
