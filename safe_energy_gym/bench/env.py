@@ -92,8 +92,9 @@ def _make_variant(env_id: str, variant: str, n: int, constraint: str, formulatio
     return DummyVecEnv([make_one for _ in range(n)])
 
 
-def _step_times(venv, n_steps: int, seed: int) -> np.ndarray:
-    """Wall time (s) of each of ``n_steps`` vector steps with random actions (after one warm-up step)."""
+def _step_times(venv, n_steps: int, seed: int) -> tuple[np.ndarray, float]:
+    """Wall time (s) of each of ``n_steps`` vector steps with random actions (after one warm-up step), and
+    the process CPU time (s) of all of them."""
     sb3 = not hasattr(venv, "single_action_space")
     space = venv.action_space if sb3 else venv.single_action_space
     n = int(getattr(venv, "num_envs", 1))
@@ -106,11 +107,12 @@ def _step_times(venv, n_steps: int, seed: int) -> np.ndarray:
         venv.reset(seed=seed)
     venv.step(actions[0])
     out = np.empty(n_steps)
+    c0 = time.process_time()
     for k in range(n_steps):
         t0 = time.perf_counter()
         venv.step(actions[k + 1])
         out[k] = time.perf_counter() - t0
-    return out
+    return out, time.process_time() - c0
 
 
 def run_vector(n_envs: list[int], quick: bool = False, formulation: str = "sampled", repeats: int = 3,
@@ -118,7 +120,8 @@ def run_vector(n_envs: list[int], quick: bool = False, formulation: str = "sampl
     """Env steps/s (N x vector steps per second, from the median step time; p99 step time too) per env
     count N for each variant of :func:`_make_variant`, interleaved over ``repeats`` rounds, with the ratios
     that matter: native with the filter vs the scalar envs without it (target >= 10 at N = 64), native
-    filtered vs unfiltered, native vs SyncVectorEnv unfiltered."""
+    filtered vs unfiltered, native vs SyncVectorEnv unfiltered; each ratio also in process CPU time
+    (``*_cpu``: env steps per CPU second, total steps over total CPU time, less sensitive to other load)."""
     from ..errors import InvalidParameterError
 
     if not n_envs or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 for v in n_envs):
@@ -141,35 +144,43 @@ def run_vector(n_envs: list[int], quick: bool = False, formulation: str = "sampl
                 envs = {v: _make_variant(env_id, v, n, constraint, formulation) for v in variants}
                 kernel = type(envs["native+filter"].filter).__name__
                 times: dict[str, list] = {v: [] for v in variants}
+                cpu = dict.fromkeys(variants, 0.0)
                 for r in range(1 if quick else repeats):
                     for v in variants:
                         steps = max(2, (budget // 10 if v == "sync+filter" else budget) // n)
-                        times[v].append(_step_times(envs[v], steps, seed=r))
+                        t, c = _step_times(envs[v], steps, seed=r)
+                        times[v].append(t)
+                        cpu[v] += c
                 for e in envs.values():
                     e.close()
-                sps = {}
+                sps, cps = {}, {}
                 ctx = (f"{name} {constraint}, N = {n} envs, random actions, {formulation} filter ({kernel} in the native "
                        "vector env; scalar filters in sync+filter) at every tick; env steps/s = N / median step time")
                 for v in variants:
                     t = np.concatenate(times[v])
                     sps[v] = n / float(np.median(t))
+                    cps[v] = n * t.size / max(cpu[v], 1e-9)
                     key = f"env/{name}/{constraint}/n{n}/{v.replace('+', '_')}"
                     out += [
                         {"name": f"{key}/env_steps_per_s", "value": sps[v], "unit": "env steps/s", "context": ctx},
                         {"name": f"{key}/step_time_p50", "value": float(np.percentile(t, 50)) * 1e6, "unit": "us", "context": ctx},
                         {"name": f"{key}/step_time_p99", "value": float(np.percentile(t, 99)) * 1e6, "unit": "us", "context": ctx},
+                        {"name": f"{key}/env_steps_per_cpu_s", "value": cps[v], "unit": "env steps/CPU s",
+                         "context": ctx + "; total env steps over total process CPU time"},
                     ]
                 base = f"env/{name}/{constraint}/n{n}"
-                ratios = {
-                    "native_filter_vs_sync_unfiltered": (sps["native+filter"] / sps["sync"], "target >= 10 at N = 64"),
-                    "native_filter_vs_native_unfiltered": (sps["native+filter"] / sps["native"], "cost of the filter"),
-                    "native_vs_sync_unfiltered": (sps["native"] / sps["sync"], "batched physics"),
-                    "native_filter_vs_sync_filter": (sps["native+filter"] / sps["sync+filter"], "batched filter"),
+                pairs = {
+                    "native_filter_vs_sync_unfiltered": ("native+filter", "sync", "target >= 10 at N = 64"),
+                    "native_filter_vs_native_unfiltered": ("native+filter", "native", "cost of the filter"),
+                    "native_vs_sync_unfiltered": ("native", "sync", "batched physics"),
+                    "native_filter_vs_sync_filter": ("native+filter", "sync+filter", "batched filter"),
                 }
                 if have_sb3:
-                    ratios["native_filter_vs_dummy_unfiltered"] = (sps["native+filter"] / sps["dummy"], "target >= 10 at N = 64")
-                for k, (val, note) in ratios.items():
-                    out.append({"name": f"{base}/{k}", "value": val, "unit": "x", "context": f"{ctx}; {note}"})
+                    pairs["native_filter_vs_dummy_unfiltered"] = ("native+filter", "dummy", "target >= 10 at N = 64")
+                for k, (a, b, note) in pairs.items():
+                    out.append({"name": f"{base}/{k}", "value": sps[a] / sps[b], "unit": "x", "context": f"{ctx}; {note}"})
+                    out.append({"name": f"{base}/{k}_cpu", "value": cps[a] / cps[b], "unit": "x",
+                                "context": f"{ctx}; {note}; in process CPU time"})
     return out
 
 
