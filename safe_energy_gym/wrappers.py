@@ -286,8 +286,14 @@ def _step_masks(info: dict[str, Any], n_envs: int) -> tuple[np.ndarray, np.ndarr
 
 
 def _put_masked(target: dict[str, Any], values: dict[str, np.ndarray], mask: np.ndarray) -> None:
-    """Write ``values`` (arrays over all envs) into ``target`` as Gymnasium vector infos: zeros where
-    ``mask`` is False, and a ``"_key"`` mask per key."""
+    """Write ``values`` (arrays over all envs, freshly built by the caller and not used after: with an
+    all-True ``mask`` they are stored as they are) into ``target`` as Gymnasium vector infos: zeros where
+    ``mask`` is False, and a ``"_key"`` mask per key (each its own copy of ``mask``)."""
+    if mask.all():
+        for key, vals in values.items():
+            target[key] = vals
+            target["_" + key] = mask.copy()
+        return
     for key, vals in values.items():
         out = np.full(vals.shape, None, dtype=object) if vals.dtype == object else np.zeros_like(vals)
         out[mask] = vals[mask]
@@ -407,18 +413,21 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         st = self.filter.pop_stats()
         N, T = self.num_envs, self._ticks_per_step
+        # every array freshly built here (np.array copies): _put_masked stores them as they are
+        intervened = np.asarray(st.intervened)
+        ticks = np.asarray(st.ticks)
         safety = {
-            "intervened": np.asarray(st.intervened) > 0,
-            "intervention_ticks": np.asarray(st.intervened, dtype=np.int64),
+            "intervened": intervened > 0,
+            "intervention_ticks": np.array(intervened, dtype=np.int64),
             "u_agent": np.array(st.last_ref, dtype=np.float64),
             "u_applied": np.array(st.last_u, dtype=np.float64),
-            "certified": (np.asarray(st.uncertified) == 0) & (np.asarray(st.ticks) >= T),
-            "uncertified_ticks": np.asarray(st.uncertified + np.maximum(0, T - np.asarray(st.ticks)), dtype=np.int64),
+            "certified": (np.asarray(st.uncertified) == 0) & (ticks >= T),
+            "uncertified_ticks": np.array(st.uncertified + np.maximum(0, T - ticks), dtype=np.int64),
             "solver": np.full(N, self.backend, dtype=object),
-            "fallbacks": np.asarray(st.fallbacks, dtype=np.int64),
+            "fallbacks": np.array(st.fallbacks, dtype=np.int64),
             "formulation": np.full(N, self.formulation, dtype=object),
-            "peak_torque": np.asarray(st.peak_torque, dtype=np.float64),
-            "peak_command": np.asarray(st.peak_command, dtype=np.float64),
+            "peak_torque": np.array(st.peak_torque, dtype=np.float64),
+            "peak_command": np.array(st.peak_command, dtype=np.float64),
         }
         stepped, ended = _step_masks(info, N)
         info = dict(info)
@@ -478,11 +487,22 @@ class VectorEpisodeCostWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstru
         self.episode_interventions[mask] = 0
 
     def _accumulate(self, info: dict[str, Any], mask: np.ndarray) -> None:
+        safety = info.get("safety")
+        has_safety = isinstance(safety, dict) and "intervened" in safety
+        if mask.all():  # every env stepped (the common step): the same sums without the index copies
+            # (casting="unsafe": cast into the totals' dtype as the masked assignment below does)
+            if "cost" in info:
+                np.add(self.episode_cost, info["cost"], out=self.episode_cost, casting="unsafe")
+            if "violation_ticks" in info:
+                np.add(self.episode_violation_ticks, info["violation_ticks"], out=self.episode_violation_ticks,
+                       casting="unsafe")
+            if has_safety:
+                self.episode_interventions += np.asarray(safety["intervened"], dtype=np.int64)  # type: ignore[index]
+            return
         self.episode_cost[mask] += np.asarray(info.get("cost", np.zeros(self.num_envs)))[mask]
         self.episode_violation_ticks[mask] += np.asarray(info.get("violation_ticks", np.zeros(self.num_envs, int)))[mask]
-        safety = info.get("safety")
-        if isinstance(safety, dict) and "intervened" in safety:
-            self.episode_interventions[mask] += np.asarray(safety["intervened"], dtype=np.int64)[mask]
+        if has_safety:
+            self.episode_interventions[mask] += np.asarray(safety["intervened"], dtype=np.int64)[mask]  # type: ignore[index]
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
@@ -508,6 +528,7 @@ class VectorEpisodeCostWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstru
             _put_masked(final, self._totals(), ended)
             info["final_info"] = final
         reset_now = ~stepped  # NEXT_STEP resets and SAME_STEP ends: the info entry is the reset's
-        self._zero(reset_now)
+        if reset_now.any():
+            self._zero(reset_now)
         _put_masked(info, self._totals(), np.ones(N, dtype=bool))
         return obs, rewards, terminated, truncated, info

@@ -74,6 +74,10 @@ def _to_python(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
 
+#: keys of the batched infos that :func:`split_vector_infos` leaves out (the adapter reads them itself)
+_ADAPTER_KEYS = frozenset(("final_obs", "final_info"))
+
+
 def split_vector_infos(infos: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
     """Gymnasium's batched ``infos`` (per-env arrays with ``_key`` masks) as ``num_envs`` per-env dicts.
 
@@ -81,25 +85,49 @@ def split_vector_infos(infos: dict[str, Any], num_envs: int) -> list[dict[str, A
     ``num_envs`` rows (an object array too) gives env i its row i; a nested dict is split the same way; any
     other value (e.g. a string) is given to every env. ``final_obs`` / ``final_info`` are left out (the
     adapter reads them itself).
+
+    One pass over the keys converts each value to its per-env list of rows; when every present mask is all
+    True (a step without resets: the common case) the per-env dicts are built at once from those lists
+    (``dict(zip(keys, row))``), else key by key in the same order (the same dicts either way).
     """
-    out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+    keys: list[str] = []
+    columns: list[list] = []
+    masks: list[list | None] = []
+    every = True  # every mask present is all True, with one entry per env
+    get = infos.get
     for key, value in infos.items():
-        if key[:1] == "_" or key == "final_obs" or key == "final_info":
+        if key[:1] == "_" or key in _ADAPTER_KEYS:
             continue
-        if isinstance(value, dict):
-            rows: list = split_vector_infos(value, num_envs)
+        rows: list
+        if type(value) is np.ndarray and value.ndim == 1 and value.shape[0] == num_envs:
+            rows = value.tolist()  # 1-D (the common case): Python scalars, in one call
+        elif isinstance(value, dict):
+            rows = split_vector_infos(value, num_envs)
         elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == num_envs:
-            # 1-D: Python scalars (tolist converts in one call); n-D: env i's row of a copy
-            rows = value.tolist() if value.ndim == 1 else list(value.copy())
+            rows = value.tolist() if value.ndim == 1 else list(value.copy())  # n-D: env i's row of a copy
         else:
             rows = [_to_python(value)] * num_envs
-        mask = infos.get("_" + key)
-        if mask is None:
+        mask = get("_" + key)
+        m: list | None = None
+        if mask is not None:
+            m = mask.tolist() if type(mask) is np.ndarray else list(mask)
+            if every and not (len(m) == num_envs and all(m)):
+                every = False
+        keys.append(key)
+        columns.append(rows)
+        masks.append(m)
+    if every:
+        if not keys:
+            return [{} for _ in range(num_envs)]
+        return [dict(zip(keys, row)) for row in zip(*columns)]
+    out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+    for key, rows, m in zip(keys, columns, masks):
+        if m is None:
             for d, row in zip(out, rows):
                 d[key] = row
         else:
-            for d, m, row in zip(out, mask.tolist() if isinstance(mask, np.ndarray) else mask, rows):
-                if m:
+            for d, flag, row in zip(out, m, rows):
+                if flag:
                     d[key] = row
     return out
 
