@@ -285,11 +285,21 @@ def _step_masks(info: dict[str, Any], n_envs: int) -> tuple[np.ndarray, np.ndarr
     return stepped, ended
 
 
+def _every(mask: np.ndarray) -> bool:
+    """``mask.all()`` for a (N,) bool array (for small N through a list: a fraction of the ufunc's call cost)."""
+    return all(mask.tolist()) if mask.size <= 256 else bool(mask.all())
+
+
+def _some(mask: np.ndarray) -> bool:
+    """``mask.any()`` for a (N,) bool array (as :func:`_every`)."""
+    return any(mask.tolist()) if mask.size <= 256 else bool(mask.any())
+
+
 def _put_masked(target: dict[str, Any], values: dict[str, np.ndarray], mask: np.ndarray) -> None:
     """Write ``values`` (arrays over all envs, freshly built by the caller and not used after: with an
     all-True ``mask`` they are stored as they are) into ``target`` as Gymnasium vector infos: zeros where
     ``mask`` is False, and a ``"_key"`` mask per key (each its own copy of ``mask``)."""
-    if mask.all():
+    if _every(mask):
         for key, vals in values.items():
             target[key] = vals
             target["_" + key] = mask.copy()
@@ -382,6 +392,7 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
         self.formulation = getattr(self.filter, "formulation", self.formulation)
         base.set_torque_filter_batch(self.filter)
         self._ticks_per_step = int(base.ticks_per_step)
+        self._rows_of: tuple[str, str] | None = None  # (backend, formulation) of _solver_row, _formulation_row
 
     def _check_open(self) -> None:
         if self._closed:
@@ -413,6 +424,11 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         st = self.filter.pop_stats()
         N, T = self.num_envs, self._ticks_per_step
+        if self._rows_of != (self.backend, self.formulation):
+            # info["safety"]["solver"] / ["formulation"]: copied each step (a copy is cheaper than np.full)
+            self._solver_row = np.full(N, self.backend, dtype=object)
+            self._formulation_row = np.full(N, self.formulation, dtype=object)
+            self._rows_of = (self.backend, self.formulation)
         # every array freshly built here (np.array copies): _put_masked stores them as they are
         intervened = np.asarray(st.intervened)
         ticks = np.asarray(st.ticks)
@@ -423,19 +439,19 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
             "u_applied": np.array(st.last_u, dtype=np.float64),
             "certified": (np.asarray(st.uncertified) == 0) & (ticks >= T),
             "uncertified_ticks": np.array(st.uncertified + np.maximum(0, T - ticks), dtype=np.int64),
-            "solver": np.full(N, self.backend, dtype=object),
+            "solver": self._solver_row.copy(),
             "fallbacks": np.array(st.fallbacks, dtype=np.int64),
-            "formulation": np.full(N, self.formulation, dtype=object),
+            "formulation": self._formulation_row.copy(),
             "peak_torque": np.array(st.peak_torque, dtype=np.float64),
             "peak_command": np.array(st.peak_command, dtype=np.float64),
         }
         stepped, ended = _step_masks(info, N)
         info = dict(info)
-        if stepped.any():  # as SyncVectorEnv: no key when no env reports one
+        if _some(stepped):  # as SyncVectorEnv: no key when no env reports one
             info["safety"] = {}
             _put_masked(info["safety"], safety, stepped)
             info["_safety"] = stepped.copy()
-        if ended.any():
+        if _some(ended):
             final = dict(info["final_info"])
             final["safety"] = {}
             _put_masked(final["safety"], safety, ended)
@@ -489,7 +505,7 @@ class VectorEpisodeCostWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstru
     def _accumulate(self, info: dict[str, Any], mask: np.ndarray) -> None:
         safety = info.get("safety")
         has_safety = isinstance(safety, dict) and "intervened" in safety
-        if mask.all():  # every env stepped (the common step): the same sums without the index copies
+        if _every(mask):  # every env stepped (the common step): the same sums without the index copies
             # (casting="unsafe": cast into the totals' dtype as the masked assignment below does)
             if "cost" in info:
                 np.add(self.episode_cost, info["cost"], out=self.episode_cost, casting="unsafe")
@@ -522,13 +538,13 @@ class VectorEpisodeCostWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstru
         stepped, ended = _step_masks(info, N)
         info = dict(info)
         self._accumulate(info, stepped)
-        if ended.any():
+        if _some(ended):
             final = dict(info["final_info"])
             self._accumulate(final, ended)
             _put_masked(final, self._totals(), ended)
             info["final_info"] = final
         reset_now = ~stepped  # NEXT_STEP resets and SAME_STEP ends: the info entry is the reset's
-        if reset_now.any():
+        if _some(reset_now):
             self._zero(reset_now)
         _put_masked(info, self._totals(), np.ones(N, dtype=bool))
         return obs, rewards, terminated, truncated, info

@@ -252,27 +252,32 @@ class GymnasiumVecEnv(VecEnv):
                 reset_rows = split_vector_infos(reset_infos, self.num_envs)
                 for i in done_idx.tolist():
                     self.reset_infos[i] = reset_rows[i]
-        self._record(rewards, dones, per_env)
-        for i, info in enumerate(per_env):
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            if dones[i]:
-                info["terminal_observation"] = terminal[i]
+        done_list = done_idx.tolist()
+        self._record(rewards, dones, per_env, done_list)
+        for info, time_limit in zip(per_env, (truncated & ~terminated).tolist()):
+            info["TimeLimit.truncated"] = time_limit
+        for i in done_list:
+            per_env[i]["terminal_observation"] = terminal[i]
         return _obs_copy(obs), rewards.astype(np.float32), dones, per_env
 
-    def _record(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
-        """Monitor-equivalent tallies: running episode costs into every info, ``info["episode"]`` at the end."""
+    def _record(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]],
+                done_list: list[int] | None = None) -> None:
+        """Monitor-equivalent tallies: running episode costs into every info, ``info["episode"]`` at the end
+        (``done_list``: ``np.flatnonzero(dones).tolist()`` where the caller has it)."""
         self._returns += rewards
         self._lengths += 1
         for info, tally in zip(infos, self._tally):
-            tally[0] += float(info.get("cost", 0.0))
-            tally[1] += int(info.get("violation_ticks", 0))
-            safety = info.get("safety")
+            get = info.get
+            tally[0] += float(get("cost", 0.0))
+            tally[1] += int(get("violation_ticks", 0))
+            safety = get("safety")
             if isinstance(safety, dict) and safety.get("intervened"):
                 tally[2] += 1
-            info.setdefault("episode_cost", tally[0])
-            info.setdefault("episode_violation_ticks", tally[1])
-            info.setdefault("episode_interventions", tally[2])
-        for i in np.flatnonzero(dones).tolist():
+            setdefault = info.setdefault
+            setdefault("episode_cost", tally[0])
+            setdefault("episode_violation_ticks", tally[1])
+            setdefault("episode_interventions", tally[2])
+        for i in (np.flatnonzero(dones).tolist() if done_list is None else done_list):
             info = infos[i]
             ep = {"r": round(float(self._returns[i]), 6), "l": int(self._lengths[i]),
                   "t": round(time.time() - self._t_start, 6)}
