@@ -320,10 +320,8 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
     ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``), ``backend``,
     ``formulation`` and ``**filter_kwargs`` as :class:`EnergyCBFSafetyWrapper`; ``batch``: ``"auto"``
     (default: the compiled kernel where one is registered) or ``"loop"`` (N scalar filters: the scalar
-    wrapper's decisions env by env, including the pendulum filter's tick skip, at the scalar cost). The
-    compiled pendulum kernel has no tick skip (``free_ticks``) yet, so with ``"auto"`` its identification
-    and hence some later torques differ from the scalar env's (both safe); the arm's and the chain's
-    decisions equal the scalar env's either way.
+    wrapper's decisions env by env, at the scalar cost). Either way the decisions equal the scalar
+    env's, env by env (the compiled pendulum kernel batches the scalar filter's tick skip too).
 
     ``info["safety"]`` after every step: the scalar wrapper's keys, each an array over the envs with its
     ``"_key"`` mask (and ``info["_safety"]``), env by env the same meaning: ``intervened`` (N,) bool,
@@ -374,13 +372,6 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
 
         self.safety_spec: SafetySpec = base.safety_spec
         self.formulation = canonical_formulation(formulation)
-        if self.formulation == "sampled":
-            # the compiled kernels register themselves (BATCH_KERNELS) when their filter's module is
-            # imported, which resolving the scalar class does: before that, make_batch_filter would fall
-            # back to N scalar filters on a fresh process
-            from .cbf.sampled import sampled_filter_class
-
-            sampled_filter_class(self.safety_spec)
         self.backend = backend
         self.filter: BatchFilter
         if batch == "loop":

@@ -73,6 +73,14 @@ def make_filter(formulation: str, spec: SafetySpec, backend: str = "closed-form"
 
     Extra keyword arguments go to the filter's constructor (e.g. ``bounds=``, ``c=``, ``gamma=``).
     """
+    cls = check_settings(formulation, spec, kw)
+    return cls(spec, backend=backend, **kw)
+
+
+def check_settings(formulation: str, spec: SafetySpec, kw: dict) -> type:
+    """The class registered under ``formulation``, after checking ``spec`` and that every name in ``kw`` is
+    a setting of the filter it builds for ``spec`` (InvalidParameterError naming the accepted ones). Shared
+    by :func:`make_filter` and :func:`~safe_energy_gym.cbf.batch.make_batch_filter`."""
     try:
         cls = FORMULATIONS[formulation]
     except (KeyError, TypeError):
@@ -89,7 +97,7 @@ def make_filter(formulation: str, spec: SafetySpec, backend: str = "closed-form"
             f"{target.__name__} (formulation {formulation!r}): got unknown settings {unknown}; expected any of "
             f"{accepted}. Check the spelling, or pick the formulation that has them."
         )
-    return cls(spec, backend=backend, **kw)
+    return cls
 
 
 __all__ = [

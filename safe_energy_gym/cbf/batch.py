@@ -149,9 +149,10 @@ BATCH_KERNELS: dict[str, list] = {}
 def make_batch_filter(formulation: str, spec: SafetySpec, n_envs: int, backend: str = "closed-form", **kw) -> BatchFilter:
     """The batched filter for ``formulation`` and ``spec``: a compiled kernel where one is registered for
     this spec (same decisions as the scalar filter), else :class:`LoopBatchFilter`."""
-    from . import sampled_arm, sampled_pendulum  # noqa: F401  (importing them registers their compiled kernels)
+    from . import check_settings, sampled_arm, sampled_pendulum  # noqa: F401  (importing them registers their kernels)
 
     formulation = {"energy": "sampled"}.get(formulation, formulation)  # the old name (wrappers.FORMULATION_ALIASES)
+    check_settings(formulation, spec, kw)  # the scalar filter's settings are the batched filter's
     for factory in BATCH_KERNELS.get(formulation, []):
         bf = factory(spec, n_envs, backend, **kw)
         if bf is not None:

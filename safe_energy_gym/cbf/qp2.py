@@ -13,8 +13,6 @@ of rows.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ._jit import njit

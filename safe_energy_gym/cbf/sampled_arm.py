@@ -57,7 +57,6 @@ spec, N)``). The OSQP backend keeps its projection in Python around the same com
 
 from __future__ import annotations
 
-import inspect
 import math
 
 import numpy as np
@@ -70,7 +69,6 @@ from .batch import BATCH_KERNELS, BatchFilter, BatchStats, check_batch
 from .constraints import PositionLimits, VelocityLimit
 from .qp2 import project_polygon
 from .spec import SafetySpec
-
 
 #: what the adversarial bench measured per actuator rate (plant RK4 at 1e-4 s and at the tick, the filter fed
 #: the measured state each tick; 140 episodes per rate and limit: outward, along-velocity, bang-bang, uniform
@@ -486,15 +484,7 @@ def _batch_factory(spec: SafetySpec, n_envs: int, backend: str = "closed-form", 
 
     if backend != "closed-form" or sampled_filter_class(spec) is not SampledArmFilter:
         return None
-    accepted = [p for p in inspect.signature(SampledArmBatchFilter.__init__).parameters
-                if p not in ("self", "spec", "n_envs")]
-    unknown = sorted(set(kw) - set(accepted))
-    if unknown:
-        raise InvalidParameterError(
-            f"SampledArmBatchFilter (formulation 'sampled'): got unknown settings {unknown}; expected any of "
-            f"{accepted}. Check the spelling, or pick the formulation that has them."
-        )
-    return SampledArmBatchFilter(spec, n_envs, **kw)
+    return SampledArmBatchFilter(spec, n_envs, **kw)  # settings checked by make_batch_filter
 
 
 if _batch_factory not in BATCH_KERNELS.setdefault("sampled", []):

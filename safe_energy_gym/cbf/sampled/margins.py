@@ -191,7 +191,7 @@ def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, caps, dt: float, encl
     reachable box X(a_B) (M1) with a_B on a geometric ladder (one enclosure per rung used), starting at
     ``grow`` x |caps_B|_2, moved up until Qbar_B <= a_B (then its trajectory stays in X(a_B) for the whole
     tick) or lam fails. ``ok``: converged. Returns a :class:`TickMargins` with ``cap``, ``tau``, ``Sinv`` set."""
-    D0, Ds, b0, bs, J, jd = x0_terms
+    D0, Ds, _b0, _bs, J, _jd = x0_terms
     K = sub_lo.shape[0]
     k = int(np.asarray(J).shape[0])
     caps = np.asarray(caps, dtype=float)
@@ -269,7 +269,7 @@ def tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, u_norm: float,
 
     x0_terms: (D0, Ds, b0, bs, J, jd) at x0; enclose(q_lo, q_hi, dq_lo, dq_hi) -> Enclosure.
     """
-    D0, Ds, b0, bs, J, jd = x0_terms
+    _D0, _Ds, b0, bs, J, _jd = x0_terms
     K = sub_lo.shape[0]
     out = TickMargins(K, int(np.asarray(J).shape[0]))
     mu_min = mu0_vertices.min(axis=1)  # (K,)
