@@ -214,12 +214,6 @@ class RobotEnv(gym.Env):
     def _observation(self) -> np.ndarray:
         return self._task([0.0] * self._n)[0]
 
-    def _reward(self, action: list[float]) -> float:
-        return self._task(action)[1]
-
-    def _is_success(self) -> bool:
-        return self._task([0.0] * self._n)[2]
-
     def _draw(self, canvas: Canvas) -> None:
         raise NotImplementedError
 
