@@ -402,6 +402,19 @@ class MujocoRobot:
             self._jd = _frozen(self._jacd[self._jix] @ np.asarray(dq, dtype=float))
         return self._jd
 
+    def tick_terms(self, q, dq):
+        """Everything the general filter needs at one state, from one kinematics pass (the protocol's optional
+        ``tick_terms``): ``(D0 (n, n), Ds (p, n, n), b0 (n,), bs (p, n), task point (k,), J (k, n),
+        J_dot qd (k,))``, the values of :meth:`inertia_basis`, :meth:`bias_basis`, :meth:`task_point`,
+        :meth:`task_jacobian` and :meth:`task_jdot_qdot` (fresh arrays, not the read-only cache)."""
+        D0, Ds = self.inertia_basis(q)
+        b0, bs = self.bias_basis(q, dq)
+        jd = self.task_jdot_qdot(q, dq)
+        n, p = self.n, self.n_params
+        return (np.array(D0, dtype=float), np.array(Ds, dtype=float).reshape(p, n, n),
+                np.array(b0, dtype=float), np.array(bs, dtype=float).reshape(p, n), np.array(self._pt, dtype=float),
+                np.array(self._J, dtype=float), np.array(jd, dtype=float))
+
     def potential_basis(self, q) -> tuple[float, list[float]]:
         """(V0, [V_1, ..., V_p]): gravitational energy of the known bodies and of each group at unit scale
         (J), -sum m_b g . x_b (+ the springs' energy in V0)."""

@@ -228,3 +228,23 @@ def test_potential_basis_is_the_potential_of_the_gravity_and_spring_terms(name):
         assert np.allclose(G[0], b0, rtol=1e-6, atol=1e-7)
         for Gi, bi in zip(G[1:], bs, strict=True):
             assert np.allclose(Gi, bi, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", ["arm3d", "reacher"])
+def test_tick_terms_equal_the_protocol_methods_at_random_states(name):
+    _, robot = ROBOTS[name]()
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q = rng.uniform(-1.2, 1.2, robot.n)
+        dq = rng.uniform(-3.0, 3.0, robot.n)
+        D0, Ds, b0, bs, p, J, jd = robot.tick_terms(q, dq)
+        robot2 = ROBOTS[name]()[1]  # a fresh robot: no cache shared with the first call
+        rD0, rDs = robot2.inertia_basis(q)
+        rb0, rbs = robot2.bias_basis(q, dq)
+        ref = (rD0, np.array(rDs), rb0, np.array(rbs), robot2.task_point(q), robot2.task_jacobian(q),
+               robot2.task_jdot_qdot(q, dq))
+        for got, want in zip((D0, Ds, b0, bs, p, J, jd), ref, strict=True):
+            assert got.shape == np.shape(want)
+            assert np.array_equal(got, want)
+        D0[0, 0] += 1.0  # fresh arrays: changing them leaves the robot's cache alone
+        assert robot.inertia_basis(q)[0][0, 0] == rD0[0, 0]
