@@ -1,7 +1,8 @@
 """Training callbacks: safety metrics per rollout (TensorBoard ``safety/*``) and atomic checkpoints.
 
 :class:`SafetyTally` is plain Python (testable without SB3): it reads the ``infos`` of every vectorized
-step. :func:`make_callbacks` wraps it in SB3 ``BaseCallback`` subclasses (SB3 is imported lazily).
+step (the per-env dicts, or the batched arrays where the vec env hands them over). :func:`make_callbacks`
+wraps it in SB3 ``BaseCallback`` subclasses (SB3 is imported lazily).
 
 TensorBoard tags written at the end of every rollout:
 ``safety/violations`` (steps with ``info["cost"] > 0`` so far, over all envs and runs of this folder),
@@ -17,6 +18,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
+
+import numpy as np
+
+from .vector_infos import info_column, info_columns
+
+#: (key, default) of the entries of ``info["safety"]`` the tally reads (as :meth:`SafetyTally.update` reads them)
+_SAFETY_DEFAULTS = (("intervened", None), ("fallbacks", 0), ("uncertified_ticks", 0), ("certified", True))
 
 
 class SafetyTally:
@@ -42,7 +50,14 @@ class SafetyTally:
         self.h_min_roll = math.inf
 
     def update(self, infos: Sequence[dict[str, Any]], dones: Sequence[bool] | None = None) -> None:
-        """Add one vectorized step: ``infos`` is the list of per-env info dicts, ``dones`` their done flags."""
+        """Add one vectorized step: ``infos`` is the list of per-env info dicts, ``dones`` their done flags.
+
+        Where ``infos`` carries the step's batched Gymnasium infos (``infos.vector_infos``, as
+        :class:`~safe_energy_gym.agents.vec_env.GymnasiumVecEnv` gives on a step where no episode ended) the
+        tally reads those arrays instead of the per-env dicts (:meth:`update_vector`: the same counts)."""
+        vector = getattr(infos, "vector_infos", None)
+        if vector is not None and self.update_vector(vector, len(infos), dones):
+            return
         d = dict.fromkeys(self.TOTAL_KEYS, 0)
         h_min = math.inf
         for i, info in enumerate(infos):
@@ -63,6 +78,41 @@ class SafetyTally:
                     d["uncertified_steps"] += 1
             if dones is not None and dones[i]:
                 d["episodes"] += 1
+        self._add(d, h_min)
+
+    def update_vector(self, infos: dict[str, Any], num_envs: int, dones: Sequence[bool] | None = None) -> bool:
+        """Add one vectorized step from Gymnasium's batched ``infos`` of ``num_envs`` envs (per-env arrays with
+        ``"_key"`` masks), without per-env dicts: the same counts as :meth:`update` on
+        ``split_vector_infos(infos, num_envs)``. Returns False (and adds nothing) where a value the tally reads
+        is not one scalar per env (then pass the per-env dicts to :meth:`update`)."""
+        cost = info_column(infos, "cost", num_envs, 0.0)
+        ticks = info_column(infos, "violation_ticks", num_envs, 0)
+        hs = info_column(infos, "h_min", num_envs)
+        safety = info_columns(infos, "safety", num_envs, _SAFETY_DEFAULTS)
+        if cost is None or ticks is None or hs is None or safety is None:
+            return False
+        intervened, fallbacks, uncertified, certified = safety
+        if dones is not None and isinstance(dones, np.ndarray):
+            dones = dones.tolist()
+        d = {
+            "steps": num_envs,
+            "violations": sum(1 for c in cost if c > 0),
+            "violation_ticks": sum(map(int, ticks)),
+            "interventions": sum(1 for x in intervened if x),
+            "fallbacks": sum(map(int, fallbacks)),
+            "uncertified_ticks": sum(map(int, uncertified)),
+            "uncertified_steps": sum(1 for x in certified if not x),
+            "episodes": 0 if dones is None else sum(1 for x in dones[:num_envs] if x),
+        }
+        h_min = math.inf
+        for h in hs:
+            if h is not None and h < h_min:
+                h_min = float(h)
+        self._add(d, h_min)
+        return True
+
+    def _add(self, d: dict[str, int], h_min: float) -> None:
+        """Add one step's counts ``d`` (keys :attr:`TOTAL_KEYS`) and its minimum h."""
         for k, v in d.items():
             if v:
                 self.roll[k] += v

@@ -15,7 +15,10 @@ What SB3 expects of a ``VecEnv`` and a Gymnasium 1.x vector env does differently
   as ``info["safety"]``); SB3 and the callbacks of :mod:`~safe_energy_gym.agents.callbacks` read one dict
   per env. :func:`split_vector_infos` converts (numpy scalars become Python scalars; per-env rows of arrays
   stay arrays, e.g. ``u_applied`` of shape (n,)); values that are not per-env arrays (strings such as
-  ``safety["solver"]``) are given to every env. ``info["TimeLimit.truncated"]`` is ``truncated and not
+  ``safety["solver"]``) are given to every env. The step's list is a :class:`VectorStepInfos`: on a step where
+  no episode ended its dicts are built on first use and it carries the batched arrays (``vector_infos``) for
+  the safety tally, so the common step builds no per-env dict at all (SB3's PPO asks each only for
+  ``episode`` and ``is_success``). ``info["TimeLimit.truncated"]`` is ``truncated and not
   terminated`` as in SB3's ``DummyVecEnv``; the info of a reset is in :attr:`GymnasiumVecEnv.reset_infos`.
 - **Episode statistics (Monitor-equivalent).** Each env's return, length and time are tallied and at its
   episode's end ``info["episode"] = {"r", "l", "t", "episode_cost", "episode_violation_ticks",
@@ -48,12 +51,13 @@ from gymnasium.vector import AutoresetMode
 from ..episode_cost import EPISODE_INFO_KEYS
 from ..errors import InvalidParameterError
 from .deps import import_sb3
+from .vector_infos import info_column, split_vector_infos
 
 import_sb3(threads=0)  # (0: leave torch's thread count as the caller set it)
 from stable_baselines3.common.monitor import Monitor, ResultsWriter  # noqa: E402
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv  # noqa: E402
 
-__all__ = ["GymnasiumVecEnv", "autoreset_mode_of", "has_vector_entry_point", "make_vector_env",
+__all__ = ["GymnasiumVecEnv", "VectorStepInfos", "autoreset_mode_of", "has_vector_entry_point", "make_vector_env",
            "split_vector_infos"]
 
 
@@ -67,69 +71,6 @@ def autoreset_mode_of(venv: gym.vector.VectorEnv) -> AutoresetMode:
             f"metadata['autoreset_mode']: got {mode!r}; expected one of {[m.value for m in AutoresetMode]} "
             "(gymnasium.vector.AutoresetMode)."
         ) from exc
-
-
-def _to_python(value: Any) -> Any:
-    """A numpy scalar as a Python scalar (``bool(np.True_)`` etc.); anything else unchanged."""
-    return value.item() if isinstance(value, np.generic) else value
-
-
-#: keys of the batched infos that :func:`split_vector_infos` leaves out (the adapter reads them itself)
-_ADAPTER_KEYS = frozenset(("final_obs", "final_info"))
-
-
-def split_vector_infos(infos: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
-    """Gymnasium's batched ``infos`` (per-env arrays with ``_key`` masks) as ``num_envs`` per-env dicts.
-
-    A key whose mask ``_key`` is present goes only to the envs where the mask is True; a numpy array with
-    ``num_envs`` rows (an object array too) gives env i its row i; a nested dict is split the same way; any
-    other value (e.g. a string) is given to every env. ``final_obs`` / ``final_info`` are left out (the
-    adapter reads them itself).
-
-    One pass over the keys converts each value to its per-env list of rows; when every present mask is all
-    True (a step without resets: the common case) the per-env dicts are built at once from those lists
-    (``dict(zip(keys, row))``), else key by key in the same order (the same dicts either way).
-    """
-    keys: list[str] = []
-    columns: list[list] = []
-    masks: list[list | None] = []
-    every = True  # every mask present is all True, with one entry per env
-    get = infos.get
-    for key, value in infos.items():
-        if key[:1] == "_" or key in _ADAPTER_KEYS:
-            continue
-        rows: list
-        if type(value) is np.ndarray and value.ndim == 1 and value.shape[0] == num_envs:
-            rows = value.tolist()  # 1-D (the common case): Python scalars, in one call
-        elif isinstance(value, dict):
-            rows = split_vector_infos(value, num_envs)
-        elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == num_envs:
-            rows = value.tolist() if value.ndim == 1 else list(value.copy())  # n-D: env i's row of a copy
-        else:
-            rows = [_to_python(value)] * num_envs
-        mask = get("_" + key)
-        m: list | None = None
-        if mask is not None:
-            m = mask.tolist() if type(mask) is np.ndarray else list(mask)
-            if every and not (len(m) == num_envs and all(m)):
-                every = False
-        keys.append(key)
-        columns.append(rows)
-        masks.append(m)
-    if every:
-        if not keys:
-            return [{} for _ in range(num_envs)]
-        return [dict(zip(keys, row)) for row in zip(*columns)]
-    out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
-    for key, rows, m in zip(keys, columns, masks):
-        if m is None:
-            for d, row in zip(out, rows):
-                d[key] = row
-        else:
-            for d, flag, row in zip(out, m, rows):
-                if flag:
-                    d[key] = row
-    return out
 
 
 def _obs_row(obs: Any, i: int) -> Any:
@@ -147,6 +88,133 @@ def _obs_copy(obs: Any) -> Any:
     if isinstance(obs, tuple):
         return tuple(_obs_copy(v) for v in obs)
     return np.array(obs, copy=True)
+
+
+class VectorStepInfos(list):
+    """The per-env info dicts of one :meth:`GymnasiumVecEnv.step` (a ``list``, as SB3 expects), and, on a step
+    where no episode ended, the vector env's batched infos they were split from in :attr:`vector_infos` (else
+    None), so a consumer of whole columns (:class:`~safe_energy_gym.agents.callbacks.SafetyTally`) can read
+    the arrays instead of the dicts. On such a step each env's dict is built from those arrays on its first
+    use (all of the step's dicts at once), so a step whose infos nobody reads builds none; SB3's PPO reads
+    only ``info.get("episode")`` and ``info.get("is_success")`` of an env whose episode goes on, which are
+    answered from the arrays. The arrays must stay as the vector env returned them (Gymnasium's vector envs
+    and the native ones build fresh arrays every step)."""
+
+    __slots__ = ("vector_infos",)
+
+    def __init__(self, infos: Sequence[dict[str, Any]] = (), vector_infos: dict[str, Any] | None = None) -> None:
+        super().__init__(infos)
+        self.vector_infos = vector_infos
+
+    def __reduce_ex__(self, protocol: Any) -> Any:  # pickle / copy as the plain list of dicts
+        return (list, (list(self),))
+
+
+class _StepRows:
+    """One step's batched ``infos`` and what the adapter adds to each env's dict (the running episode tallies
+    with ``setdefault``, then ``TimeLimit.truncated = False``: a step where no episode ended), split into the
+    per-env dicts once, on first use (:meth:`build`), or read one key of one env (:meth:`lookup`)."""
+
+    __slots__ = ("infos", "num_envs", "rows", "tallies")
+
+    def __init__(self, infos: dict[str, Any], num_envs: int, tallies: list[tuple]) -> None:
+        self.infos, self.num_envs, self.tallies = infos, num_envs, tallies
+        self.rows: list[dict[str, Any]] | None = None
+
+    def build(self) -> list[dict[str, Any]]:
+        if self.rows is None:
+            rows = split_vector_infos(self.infos, self.num_envs)
+            for row, tally in zip(rows, self.tallies):
+                for key, value in zip(EPISODE_INFO_KEYS, tally):
+                    row.setdefault(key, value)
+                row["TimeLimit.truncated"] = False
+            self.rows = rows
+        return self.rows
+
+    def lookup(self, i: int, key: Any) -> tuple[bool, Any] | None:
+        """``(True, value)`` / ``(False, None)``: env ``i``'s dict holds ``key`` (with that value) / does not;
+        None where only building the dict tells (a nested dict or an n-D row)."""
+        if key == "TimeLimit.truncated":
+            return True, False
+        extra = key in EPISODE_INFO_KEYS
+        column = info_column(self.infos, key, self.num_envs, _ABSENT) if isinstance(key, str) else None
+        if column is None:
+            return None
+        value = column[i]
+        if value is _ABSENT:
+            return (True, self.tallies[i][EPISODE_INFO_KEYS.index(key)]) if extra else (False, None)
+        return True, value
+
+
+#: marks an absent entry in :meth:`_StepRows.lookup`
+_ABSENT = object()
+
+
+class _Info(dict):
+    """A per-env info dict of :class:`VectorStepInfos` (a plain ``dict`` but for its type; pickles and copies
+    as a ``dict``)."""
+
+    __slots__ = ("_i", "_rows")
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        return (dict, (dict(self),))
+
+
+def _filling(name: str):
+    method = getattr(dict, name)
+
+    def call(self, *args, **kwargs):
+        return method(self._fill(), *args, **kwargs)
+
+    call.__name__ = name
+    return call
+
+
+class _LazyInfo(_Info):
+    """Env ``i``'s info of a step, empty until first used: then filled from the step's :class:`_StepRows`
+    and turned into an :class:`_Info` (a plain dict from then on). ``get`` of a scalar entry is answered
+    from the arrays without filling."""
+
+    __slots__ = ()
+
+    def __init__(self, rows: _StepRows, i: int) -> None:  # (no dict.__init__: nothing to insert yet)
+        self._rows, self._i = rows, i
+
+    def _fill(self) -> _Info:
+        rows, self._rows = self._rows, None
+        dict.update(self, rows.build()[self._i])
+        self.__class__ = _Info
+        return self
+
+    def get(self, key: Any, default: Any = None) -> Any:
+        found = self._rows.lookup(self._i, key)
+        if found is None:
+            return dict.get(self._fill(), key, default)
+        return found[1] if found[0] else default
+
+    # every other read or write fills the dict first (pickling and copying too: _Info's dict(self) reads keys())
+    __getitem__ = _filling("__getitem__")
+    __contains__ = _filling("__contains__")
+    __iter__ = _filling("__iter__")
+    __reversed__ = _filling("__reversed__")
+    __len__ = _filling("__len__")
+    __repr__ = _filling("__repr__")
+    __eq__ = _filling("__eq__")
+    __ne__ = _filling("__ne__")
+    __setitem__ = _filling("__setitem__")
+    __delitem__ = _filling("__delitem__")
+    __or__ = _filling("__or__")
+    __ror__ = _filling("__ror__")
+    __ior__ = _filling("__ior__")
+    keys = _filling("keys")
+    values = _filling("values")
+    items = _filling("items")
+    setdefault = _filling("setdefault")
+    pop = _filling("pop")
+    popitem = _filling("popitem")
+    update = _filling("update")
+    clear = _filling("clear")
+    copy = _filling("copy")
 
 
 class GymnasiumVecEnv(VecEnv):
@@ -228,6 +296,11 @@ class GymnasiumVecEnv(VecEnv):
         truncated = np.asarray(truncated, dtype=bool)
         rewards = np.asarray(rewards, dtype=np.float64)  # tallied in float64, as Monitor does; SB3 gets float32
         dones = terminated | truncated
+        if not any(dones.tolist()):  # the common step: no episode ended, so no dict needs to be built now
+            if self._record_columns(rewards, infos):
+                rows = _StepRows(infos, self.num_envs, [tuple(t) for t in self._tally])
+                lazy = VectorStepInfos([_LazyInfo(rows, i) for i in range(self.num_envs)], vector_infos=infos)
+                return _obs_copy(obs), rewards.astype(np.float32), dones, lazy
         per_env = split_vector_infos(infos, self.num_envs)
         done_idx = np.flatnonzero(dones)
         terminal: dict[int, Any] = {}
@@ -258,7 +331,25 @@ class GymnasiumVecEnv(VecEnv):
             info["TimeLimit.truncated"] = time_limit
         for i in done_list:
             per_env[i]["terminal_observation"] = terminal[i]
-        return _obs_copy(obs), rewards.astype(np.float32), dones, per_env
+        return _obs_copy(obs), rewards.astype(np.float32), dones, VectorStepInfos(per_env)
+
+    def _record_columns(self, rewards: np.ndarray, infos: dict[str, Any]) -> bool:
+        """:meth:`_record` of a step where no episode ended, from the batched ``infos`` (no per-env dicts): the
+        same tallies. False (nothing recorded) where a value it reads is not one scalar per env."""
+        n = self.num_envs
+        cost = info_column(infos, "cost", n, 0.0)
+        ticks = info_column(infos, "violation_ticks", n, 0)
+        intervened = info_column(infos, "safety", n, False, "intervened")
+        if cost is None or ticks is None or intervened is None:
+            return False
+        self._returns += rewards
+        self._lengths += 1
+        for tally, c, v, x in zip(self._tally, cost, ticks, intervened):
+            tally[0] += float(c)
+            tally[1] += int(v)
+            if x:
+                tally[2] += 1
+        return True
 
     def _record(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]],
                 done_list: list[int] | None = None) -> None:
