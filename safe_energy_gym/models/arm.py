@@ -26,10 +26,154 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import check_nonnegative, check_positive
+from ..cbf._jit import njit
+from .interval import iv_add, iv_add_f, iv_cos, iv_mul, iv_mul_f, iv_rsub_f, iv_sin, iv_sq, iv_sub, iv_sub_f
+from .kernels import KIND_ARM, CompiledTerms, ModelKernels
+
+# ---- compiled terms (P = (l, g), :mod:`.kernels` for the layouts) ----
+
+
+@njit
+def arm_inertia(P, q):
+    """(D0 (2, 2), Ds (2, 2, 2)) = (0, [A1, A2]) of the module docstring, m^2 (per kg)."""
+    l2 = P[0] * P[0]
+    c = math.cos(q[0])
+    Ds = np.zeros((2, 2, 2))
+    Ds[0, 1, 1] = l2
+    Ds[1, 0, 0] = l2
+    Ds[1, 0, 1] = Ds[1, 1, 0] = l2 * (c - 1.0)
+    Ds[1, 1, 1] = l2 * (2.0 - 2.0 * c)
+    return np.zeros((2, 2)), Ds
+
+
+@njit
+def arm_bias(P, q, dq):
+    """(b0 (2,), bs (2, 2)) = (0, [b1, b2]): C qdot + G per kg (module docstring), N m per kg."""
+    lv, g = P[0], P[1]
+    q1, q2, w1, w2 = q[0], q[1], dq[0], dq[1]
+    s, sa, s2 = math.sin(q1), math.sin(q1 - q2), math.sin(q2)
+    bs = np.empty((2, 2))
+    bs[0, 0] = 0.0
+    bs[0, 1] = -g * lv * s2
+    bs[1, 0] = lv * lv * s * (-w2 * w2) + g * lv * sa
+    bs[1, 1] = lv * lv * s * (-w1 * w1 + 2.0 * w1 * w2) + g * lv * (-s2 - sa)
+    return np.zeros(2), bs
+
+
+@njit
+def arm_task(P, q, dq):
+    """(p (2,), J (2, 2), jd (2,)): (x_e, y_e) of (66), J of (68) and J_dot qdot, m, m/rad, m/s^2."""
+    lv = P[0]
+    q2, w2 = q[1], dq[1]
+    a, wa = q[0] - q2, dq[0] - w2
+    ca, sa, c2, s2 = math.cos(a), math.sin(a), math.cos(q2), math.sin(q2)
+    p = np.empty(2)
+    p[0] = lv * s2 + lv * sa
+    p[1] = lv * c2 - lv * ca
+    J = np.empty((2, 2))
+    J[0, 0], J[0, 1] = lv * ca, lv * (c2 - ca)
+    J[1, 0], J[1, 1] = lv * sa, lv * (-s2 - sa)
+    jd = np.empty(2)
+    jd[0] = lv * (-s2 * w2 * w2 - sa * wa * wa)
+    jd[1] = lv * (-c2 * w2 * w2 + ca * wa * wa)
+    return p, J, jd
+
+
+@njit
+def arm_tick_terms(P, q, dq):
+    """(D0, Ds, b0, bs, p, J, jd) at (q, dq) (:mod:`.kernels`)."""
+    D0, Ds = arm_inertia(P, q)
+    b0, bs = arm_bias(P, q, dq)
+    p, J, jd = arm_task(P, q, dq)
+    return D0, Ds, b0, bs, p, J, jd
+
+
+@njit
+def arm_potential(P, q):
+    """(V0, Vs (2,)) = (0, [g y_elbow, g y_tip]), J per kg (G = dV/dq)."""
+    lv, g = P[0], P[1]
+    Vs = np.empty(2)
+    Vs[0] = g * lv * math.cos(q[1])
+    Vs[1] = g * (lv * math.cos(q[1]) - lv * math.cos(q[0] - q[1]))
+    return 0.0, Vs
+
+
+@njit
+def arm_energies(P, q, dq):
+    """(e0, es (2,)) = (0, [qdot^T A_i qdot / 2 + V_i]), J per kg (eq. (3) plus V)."""
+    _, Ds = arm_inertia(P, q)
+    V0, es = arm_potential(P, q)
+    for i in range(2):
+        es[i] += 0.5 * (dq[0] * (Ds[i, 0, 0] * dq[0] + Ds[i, 0, 1] * dq[1]) + dq[1] * (Ds[i, 1, 0] * dq[0] + Ds[i, 1, 1] * dq[1]))
+    return V0, es
+
+
+@njit
+def arm_enclose(P, q_lo, q_hi, dq_lo, dq_hi):
+    """Enclosures over the state box (:mod:`.kernels`): interval evaluation of (66), (68) and the basis."""
+    lv, g = P[0], P[1]
+    l2 = lv * lv
+    q1l, q1h, q2l, q2h = q_lo[0], q_hi[0], q_lo[1], q_hi[1]
+    al, ah = iv_sub(q1l, q1h, q2l, q2h)
+    wal, wah = iv_sub(dq_lo[0], dq_hi[0], dq_lo[1], dq_hi[1])
+    cl, ch = iv_cos(q1l, q1h)
+    sl, sh = iv_sin(q1l, q1h)
+    cal, cah = iv_cos(al, ah)
+    sal, sah = iv_sin(al, ah)
+    c2l, c2h = iv_cos(q2l, q2h)
+    s2l, s2h = iv_sin(q2l, q2h)
+    w2sl, w2sh = iv_sq(dq_lo[1], dq_hi[1])
+    wasl, wash = iv_sq(wal, wah)
+    glv = g * lv
+    Dl, Dh = np.zeros((2, 2, 2)), np.zeros((2, 2, 2))
+    Dl[0, 1, 1] = Dh[0, 1, 1] = l2
+    Dl[1, 0, 0] = Dh[1, 0, 0] = l2
+    x, y = iv_sub_f(cl, ch, 1.0)
+    Dl[1, 0, 1], Dh[1, 0, 1] = iv_mul_f(x, y, l2)
+    Dl[1, 1, 0], Dh[1, 1, 0] = Dl[1, 0, 1], Dh[1, 0, 1]
+    x, y = iv_mul_f(cl, ch, 2.0)
+    x, y = iv_rsub_f(2.0, x, y)
+    Dl[1, 1, 1], Dh[1, 1, 1] = iv_mul_f(x, y, l2)
+    bl, bh = np.zeros((2, 2)), np.zeros((2, 2))
+    bl[0, 1], bh[0, 1] = iv_mul_f(s2l, s2h, -g * lv)
+    x, y = iv_mul_f(sl, sh, -l2)
+    x, y = iv_mul(x, y, w2sl, w2sh)
+    u, v = iv_mul_f(sal, sah, glv)
+    bl[1, 0], bh[1, 0] = iv_add(x, y, u, v)
+    x, y = iv_mul_f(sl, sh, l2)
+    u, v = iv_sub(w2sl, w2sh, wasl, wash)
+    x, y = iv_mul(x, y, u, v)
+    u, v = iv_sub(-s2h, -s2l, sal, sah)
+    u, v = iv_mul_f(u, v, glv)
+    bl[1, 1], bh[1, 1] = iv_add(x, y, u, v)
+    pl, ph = np.empty(2), np.empty(2)
+    x, y = iv_add(s2l, s2h, sal, sah)
+    pl[0], ph[0] = iv_mul_f(x, y, lv)
+    x, y = iv_sub(c2l, c2h, cal, cah)
+    pl[1], ph[1] = iv_mul_f(x, y, lv)
+    Jl, Jh = np.empty((2, 2)), np.empty((2, 2))
+    Jl[0, 0], Jh[0, 0] = iv_mul_f(cal, cah, lv)
+    Jl[0, 1], Jh[0, 1] = pl[1], ph[1]  # (c2 - ca) l, the same interval as y_e
+    Jl[1, 0], Jh[1, 0] = iv_mul_f(sal, sah, lv)
+    x, y = iv_sub(-s2h, -s2l, sal, sah)
+    Jl[1, 1], Jh[1, 1] = iv_mul_f(x, y, lv)
+    jl, jh = np.empty(2), np.empty(2)
+    x, y = iv_mul(-s2h, -s2l, w2sl, w2sh)
+    u, v = iv_mul(sal, sah, wasl, wash)
+    x, y = iv_sub(x, y, u, v)
+    jl[0], jh[0] = iv_mul_f(x, y, lv)
+    x, y = iv_mul(-c2h, -c2l, w2sl, w2sh)
+    u, v = iv_mul(cal, cah, wasl, wash)
+    x, y = iv_add(x, y, u, v)
+    jl[1], jh[1] = iv_mul_f(x, y, lv)
+    return (np.zeros((2, 2)), np.zeros((2, 2)), Dl, Dh, np.zeros(2), np.zeros(2), bl, bh, pl, ph, Jl, Jh, jl, jh)
+
+
+ARM_KERNELS = ModelKernels(arm_tick_terms, arm_inertia, arm_bias, arm_task, arm_potential, arm_energies, arm_enclose)
 
 
 @dataclass(frozen=True)
-class TwoLinkArm:
+class TwoLinkArm(CompiledTerms):
     """The paper's 2-DOF arm. ``length`` (both links) in m, ``g`` in m/s^2; q = (q1, q2) rad."""
 
     length: float = 1.0
@@ -39,17 +183,21 @@ class TwoLinkArm:
     n_masses = 2  # m1 at the elbow, m2 at the tip
     n_params = 2  # robot-model protocol (:mod:`.protocol`): the two masses
     psd_basis = True  # A1 = l^2 e2 e2^T, A2 = J^T J
+    kernels = ARM_KERNELS  # compiled terms (:mod:`.kernels`); kernel_params = (l, g)
+    kernel_kind = KIND_ARM
 
     def __post_init__(self) -> None:
         check_positive(self.length, "TwoLinkArm.length")
         check_nonnegative(self.g, "TwoLinkArm.g")  # g = 0 allowed (energy tests)
+        object.__setattr__(self, "kernel_params", np.array([float(self.length), float(self.g)]))
 
     # ---- kinematics (filter's view) ----
+    # The protocol (:mod:`.protocol`: task_point = (x_e, y_e) of (66), task_jacobian = J of (68),
+    # task_jdot_qdot, inertia_basis = (0, [A1, A2]), bias_basis = (0, [b1, b2]), potential_basis =
+    # (0, [g y_elbow, g y_tip]), enclose) comes from :class:`.kernels.CompiledTerms` over the kernels above.
     def end_effector(self, q: np.ndarray) -> np.ndarray:
         """(x_e, y_e) of eq. (66) in m, shape (2,)."""
-        q1, q2 = float(q[0]), float(q[1])
-        lv = self.length
-        return np.array([lv * math.sin(q2) + lv * math.sin(q1 - q2), lv * math.cos(q2) - lv * math.cos(q1 - q2)])
+        return self.task_point(q)
 
     def elbow(self, q: np.ndarray) -> np.ndarray:
         """Elbow position (x, y) in m, shape (2,)."""
@@ -57,99 +205,16 @@ class TwoLinkArm:
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """J(q) of eq. (68), d(x_e, y_e)/dq, shape (2, 2), m/rad."""
-        q1, q2 = float(q[0]), float(q[1])
-        lv = self.length
-        a = q1 - q2
-        ca, sa = math.cos(a), math.sin(a)
-        return np.array([[lv * ca, lv * (math.cos(q2) - ca)], [lv * sa, lv * (-math.sin(q2) - sa)]])
+        return self.task_jacobian(q)
 
     def jacobian_dot_qdot(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """J_dot(q, qdot) qdot in m/s^2, shape (2,): the end-effector acceleration at qddot = 0."""
-        q1, q2 = float(q[0]), float(q[1])
-        w2 = float(dq[1])
-        wa = float(dq[0]) - w2
-        a = q1 - q2
-        lv = self.length
-        return np.array(
-            [lv * (-math.sin(q2) * w2 * w2 - math.sin(a) * wa * wa), lv * (-math.cos(q2) * w2 * w2 + math.cos(a) * wa * wa)]
-        )
-
-    def task_point(self, q: np.ndarray) -> np.ndarray:
-        """The constrained coordinate p = (x_e, y_e) of (66), m, shape (2,)."""
-        return self.end_effector(q)
-
-    def task_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """dp/dq = J(q) of (68), shape (2, 2)."""
-        return self.jacobian(q)
-
-    def task_jdot_qdot(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """J_dot qdot, m/s^2, shape (2,)."""
-        return self.jacobian_dot_qdot(q, dq)
-
-    def inertia_basis(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Protocol (:mod:`.protocol`): (D0, [A1, A2]) with D = D0 + m1 A1 + m2 A2, D0 = 0; each (2, 2), m^2."""
-        return np.zeros((2, 2)), list(self._mass_inertia_basis(q))
-
-    def _mass_inertia_basis(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        l2 = self.length**2
-        c = math.cos(q[0])
-        return (np.array([[0.0, 0.0], [0.0, l2]]), np.array([[l2, l2 * (c - 1.0)], [l2 * (c - 1.0), l2 * (2.0 - 2.0 * c)]]))
-
-    def bias_basis(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Protocol: (b0, [b1, b2]) with C qdot + G = b0 + m1 b1 + m2 b2, b0 = 0; each (2,), N m per kg."""
-        return np.zeros(2), list(self._mass_bias_basis(q, dq))
-
-    def potential_basis(self, q: np.ndarray) -> tuple[float, list[float]]:
-        """(V0, [V1, V2]) = (0, [g y_elbow, g y_tip]), J per kg."""
-        return 0.0, [self.g * self.length * math.cos(q[1]), self.g * float(self.end_effector(q)[1])]
-
-    def enclose(self, q_lo, q_hi, dq_lo, dq_hi):
-        """Rigorous enclosures over a state box (protocol, :class:`.protocol.Enclosure`): interval
-        evaluation of (66), (68) and the basis above (:mod:`.interval`)."""
-        from .interval import Interval, icos, interval_pair, isin, isq
-        from .protocol import Enclosure
-
-        q1, q2 = Interval(float(q_lo[0]), float(q_hi[0])), Interval(float(q_lo[1]), float(q_hi[1]))
-        w1, w2 = Interval(float(dq_lo[0]), float(dq_hi[0])), Interval(float(dq_lo[1]), float(dq_hi[1]))
-        lv, g = self.length, self.g
-        l2 = lv * lv
-        a = q1 - q2
-        wa = w1 - w2
-        c, s = icos(q1), isin(q1)
-        ca, sa, c2, s2 = icos(a), isin(a), icos(q2), isin(q2)
-        w2s, was = isq(w2), isq(wa)
-        Z = Interval(0.0)
-
-        def pair(m):
-            return interval_pair(m)
-
-        A1 = [[Z, Z], [Z, Interval(l2)]]
-        off = (c - 1.0) * l2
-        A2 = [[Interval(l2), off], [off, (2.0 - 2.0 * c) * l2]]
-        b1 = [Z, s2 * (-g * lv)]
-        b2 = [s * (-l2) * w2s + sa * (g * lv), s * l2 * (w2s - was) + (-s2 - sa) * (g * lv)]
-        p = [(s2 + sa) * lv, (c2 - ca) * lv]
-        J = [[ca * lv, (c2 - ca) * lv], [sa * lv, (-s2 - sa) * lv]]
-        jd = [(-s2 * w2s - sa * was) * lv, (-c2 * w2s + ca * was) * lv]
-        z2 = np.zeros((2, 2))
-        return Enclosure(D0=(z2, z2.copy()), D=[pair(A1), pair(A2)], b0=(np.zeros(2), np.zeros(2)),
-                         b=[pair(b1), pair(b2)], p=pair(p), J=pair(J), jd=pair(jd))
-
-    def _mass_bias_basis(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q1, q2 = float(q[0]), float(q[1])
-        w1, w2 = float(dq[0]), float(dq[1])
-        lv, g = self.length, self.g
-        s = math.sin(q1)
-        sa = math.sin(q1 - q2)
-        s2 = math.sin(q2)
-        b1 = np.array([0.0, -g * lv * s2])
-        b2 = np.array([lv * lv * s * (-w2 * w2) + g * lv * sa, lv * lv * s * (-w1 * w1 + 2.0 * w1 * w2) + g * lv * (-s2 - sa)])
-        return (b1, b2)
+        return self.task_jdot_qdot(q, dq)
 
     # ---- inertial truth (simulator only) ----
     def inertia(self, q: np.ndarray, masses) -> np.ndarray:
         """D(q) in kg m^2, shape (2, 2)."""
-        a1, a2 = self._mass_inertia_basis(q)
+        _, (a1, a2) = self.inertia_basis(q)
         return float(masses[0]) * a1 + float(masses[1]) * a2
 
     def inertia_derivatives(self, q: np.ndarray, masses) -> tuple[np.ndarray, ...]:
@@ -202,6 +267,5 @@ class TwoLinkArm:
 
     def potential_energy(self, q: np.ndarray, masses) -> float:
         """V = g (m1 y_elbow + m2 y_tip) in J, so that G = dV/dq."""
-        y1 = self.length * math.cos(q[1])
-        y2 = self.end_effector(q)[1]
-        return self.g * (float(masses[0]) * y1 + float(masses[1]) * y2)
+        _, (v1, v2) = self.potential_basis(q)
+        return float(masses[0]) * v1 + float(masses[1]) * v2

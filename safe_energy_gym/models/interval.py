@@ -1,29 +1,128 @@
 """Minimal interval arithmetic for rigorous enclosures of a model's functions over a state box.
 
-An :class:`Interval` ``[lo, hi]`` supports ``+ - *`` with intervals and floats, :func:`isin`, :func:`icos`
-and :func:`isq` (the square, tight when the interval contains 0). Every operation returns an interval that
-contains the exact result for every point of its arguments; floating-point rounding is covered by widening
-each result by a relative ``SLACK`` (1e-12) plus ``TINY`` (1e-300), which bounds the rounding error of one
-IEEE-754 operation many times over (directed rounding is not used).
+Two faces of one set of rules (one copy of the math):
 
-Used by the built-in models' ``enclose`` (the optional part of the robot-model protocol,
-:mod:`.protocol`) and available to users who write their own models.
+- compiled primitives on float pairs, ``iv_*`` below (``from safe_energy_gym.cbf._jit import njit``:
+  numba, or plain Python under ``SAFE_ENERGY_GYM_JIT=0``), each returning ``(lo, hi)``: the bundled models'
+  compiled enclosures (``enclose_arrays``) are written with them;
+- an :class:`Interval` ``[lo, hi]`` class built on them, supporting ``+ - *`` with intervals and floats,
+  :func:`isin`, :func:`icos` and :func:`isq` (the square, tight when the interval contains 0), for users
+  who write their own model's ``enclose`` in Python.
+
+Every operation returns an interval that contains the exact result for every point of its arguments.
+Floating-point rounding is covered by widening each result outward by a relative ``SLACK`` (1e-12) plus
+``TINY`` (1e-300), which bounds the rounding error of one IEEE-754 operation (<= 2^-53 relative, or
+2^-1075 absolute when subnormal) many times over (directed rounding is not used); ``iv_cos`` / ``iv_sin``
+widen by a further 1e-15 absolute for the libm error of cos/sin (< 1 ulp). ``SLACK`` and ``TINY`` are
+compile-time constants of the compiled primitives.
 """
 
 from __future__ import annotations
 
 import math
 
+from ..cbf._jit import njit
+
 SLACK = 1e-12
 TINY = 1e-300
+_TRIG_ABS = 1e-15  # extra absolute widening of cos / sin (libm error)
+_TRIG_HUGE = 1e15  # |angle| beyond which cos / sin are enclosed by [-1, 1] (k pi is no longer resolved)
 
 
-def _widen(lo: float, hi: float) -> Interval:
-    return Interval(lo - SLACK * abs(lo) - TINY, hi + SLACK * abs(hi) + TINY)
+@njit
+def iv_widen(lo, hi):
+    """[lo, hi] widened outward by SLACK |.| + TINY (covers one rounding of lo and of hi)."""
+    return lo - SLACK * abs(lo) - TINY, hi + SLACK * abs(hi) + TINY
+
+
+@njit
+def iv_add(al, ah, bl, bh):
+    """[a] + [b]."""
+    return iv_widen(al + bl, ah + bh)
+
+
+@njit
+def iv_add_f(al, ah, f):
+    """[a] + f (f a float)."""
+    return iv_widen(al + f, ah + f)
+
+
+@njit
+def iv_sub(al, ah, bl, bh):
+    """[a] - [b]."""
+    return iv_widen(al - bh, ah - bl)
+
+
+@njit
+def iv_sub_f(al, ah, f):
+    """[a] - f."""
+    return iv_widen(al - f, ah - f)
+
+
+@njit
+def iv_rsub_f(f, al, ah):
+    """f - [a]."""
+    return iv_widen(f - ah, f - al)
+
+
+@njit
+def iv_mul(al, ah, bl, bh):
+    """[a] * [b] (the extremes of the four endpoint products)."""
+    p1, p2, p3, p4 = al * bl, al * bh, ah * bl, ah * bh
+    return iv_widen(min(p1, p2, p3, p4), max(p1, p2, p3, p4))
+
+
+@njit
+def iv_mul_f(al, ah, f):
+    """[a] * f."""
+    x, y = al * f, ah * f
+    return iv_widen(min(x, y), max(x, y))
+
+
+@njit
+def iv_sq(lo, hi):
+    """[x]^2 (tight: [0, max^2] when [x] contains 0)."""
+    if lo >= 0.0:
+        return iv_widen(lo * lo, hi * hi)
+    if hi <= 0.0:
+        return iv_widen(hi * hi, lo * lo)
+    return iv_widen(0.0, max(lo * lo, hi * hi))
+
+
+@njit
+def _iv_trig_extrema(lo, hi, shift, f_lo, f_hi):
+    """Enclosure of a sinusoid with values f_lo, f_hi at the ends and extrema +-1 at k pi + shift (+1 for k
+    even): the endpoints and every extremum inside, widened (cos: shift 0; sin: shift pi/2)."""
+    if not (lo == lo and hi == hi):
+        return math.nan, math.nan
+    if hi - lo >= 2.0 * math.pi or abs(lo) > _TRIG_HUGE or abs(hi) > _TRIG_HUGE:
+        return -1.0, 1.0
+    vlo, vhi = min(f_lo, f_hi), max(f_lo, f_hi)
+    k = float(math.ceil((lo - shift) / math.pi))
+    while k * math.pi + shift <= hi:
+        if abs(int(k)) % 2 == 0:
+            vhi = 1.0
+        else:
+            vlo = -1.0
+        k += 1.0
+    wl, wh = iv_widen(vlo, vhi)
+    return max(wl - _TRIG_ABS, -1.0), min(wh + _TRIG_ABS, 1.0)
+
+
+@njit
+def iv_cos(lo, hi):
+    """cos over [lo, hi] (exact extrema: the endpoints and the multiples of pi inside, widened)."""
+    return _iv_trig_extrema(lo, hi, 0.0, math.cos(lo), math.cos(hi))
+
+
+@njit
+def iv_sin(lo, hi):
+    """sin over [lo, hi] (the endpoints and the points pi/2 + k pi inside, widened)."""
+    return _iv_trig_extrema(lo, hi, 0.5 * math.pi, math.sin(lo), math.sin(hi))
 
 
 class Interval:
-    """A closed interval [lo, hi] of reals (floats, lo <= hi)."""
+    """A closed interval [lo, hi] of reals (floats, lo <= hi); arithmetic by the ``iv_*`` primitives."""
 
     __slots__ = ("hi", "lo")
 
@@ -48,8 +147,8 @@ class Interval:
 
     def __add__(self, o):
         if isinstance(o, Interval):
-            return _widen(self.lo + o.lo, self.hi + o.hi)
-        return _widen(self.lo + o, self.hi + o)
+            return Interval(*iv_add(self.lo, self.hi, o.lo, o.hi))
+        return Interval(*iv_add_f(self.lo, self.hi, float(o)))
 
     __radd__ = __add__
 
@@ -58,18 +157,16 @@ class Interval:
 
     def __sub__(self, o):
         if isinstance(o, Interval):
-            return _widen(self.lo - o.hi, self.hi - o.lo)
-        return _widen(self.lo - o, self.hi - o)
+            return Interval(*iv_sub(self.lo, self.hi, o.lo, o.hi))
+        return Interval(*iv_sub_f(self.lo, self.hi, float(o)))
 
     def __rsub__(self, o):
-        return _widen(o - self.hi, o - self.lo)
+        return Interval(*iv_rsub_f(float(o), self.lo, self.hi))
 
     def __mul__(self, o):
         if isinstance(o, Interval):
-            p = (self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi)
-            return _widen(min(p), max(p))
-        a, b = self.lo * o, self.hi * o
-        return _widen(min(a, b), max(a, b))
+            return Interval(*iv_mul(self.lo, self.hi, o.lo, o.hi))
+        return Interval(*iv_mul_f(self.lo, self.hi, float(o)))
 
     __rmul__ = __mul__
 
@@ -81,39 +178,19 @@ def as_interval(x) -> Interval:
 def isq(x) -> Interval:
     """x^2 (tight: [0, max^2] when x contains 0)."""
     x = as_interval(x)
-    if x.lo >= 0.0:
-        return _widen(x.lo * x.lo, x.hi * x.hi)
-    if x.hi <= 0.0:
-        return _widen(x.hi * x.hi, x.lo * x.lo)
-    return _widen(0.0, max(x.lo * x.lo, x.hi * x.hi))
+    return Interval(*iv_sq(x.lo, x.hi))
 
 
 def icos(x) -> Interval:
     """cos over an interval (exact extrema: endpoints and the multiples of pi inside)."""
     x = as_interval(x)
-    if x.hi - x.lo >= 2.0 * math.pi:
-        return Interval(-1.0, 1.0)
-    vals = [math.cos(x.lo), math.cos(x.hi)]
-    k = math.ceil(x.lo / math.pi)
-    while k * math.pi <= x.hi:
-        vals.append(1.0 if k % 2 == 0 else -1.0)
-        k += 1
-    lo, hi = _widen(min(vals), max(vals)).lo, _widen(min(vals), max(vals)).hi
-    return Interval(max(lo - 1e-15, -1.0), min(hi + 1e-15, 1.0))
+    return Interval(*iv_cos(x.lo, x.hi))
 
 
 def isin(x) -> Interval:
-    """sin over an interval: sin(x) = cos(x - pi/2) with the shift enclosed."""
+    """sin over an interval (endpoints and pi/2 + k pi inside)."""
     x = as_interval(x)
-    if x.hi - x.lo >= 2.0 * math.pi:
-        return Interval(-1.0, 1.0)
-    vals = [math.sin(x.lo), math.sin(x.hi)]
-    k = math.ceil((x.lo - 0.5 * math.pi) / math.pi)
-    while k * math.pi + 0.5 * math.pi <= x.hi:
-        vals.append(1.0 if k % 2 == 0 else -1.0)
-        k += 1
-    w = _widen(min(vals), max(vals))
-    return Interval(max(w.lo - 1e-15, -1.0), min(w.hi + 1e-15, 1.0))
+    return Interval(*iv_sin(x.lo, x.hi))
 
 
 def box(lo, hi) -> list[Interval]:
@@ -139,4 +216,7 @@ def interval_pair(m) -> tuple:
     return np.array(lo), np.array(hi)
 
 
-__all__ = ["Interval", "as_interval", "box", "icos", "interval_pair", "isin", "isq", "radius_from"]
+__all__ = [
+    "Interval", "as_interval", "box", "icos", "interval_pair", "isin", "isq", "iv_add", "iv_add_f", "iv_cos",
+    "iv_mul", "iv_mul_f", "iv_rsub_f", "iv_sin", "iv_sq", "iv_sub", "iv_sub_f", "iv_widen", "radius_from",
+]

@@ -24,10 +24,17 @@ Optional:
   without it gets a margin *estimated* from finite differences and ``certified_config = False``.
   :mod:`.interval` helps write one;
 - ``potential_basis(q) -> (V0, [V_1, ..., V_p])`` (J per unit scale) for energy-based identification;
-- ``psd_basis`` (bool): True if the model proves D_i >= 0 structurally (e.g. D_i = J_i^T J_i).
+- ``psd_basis`` (bool): True if the model proves D_i >= 0 structurally (e.g. D_i = J_i^T J_i);
+- ``tick_terms(q, dq) -> (D0 (n, n), Ds (p, n, n), b0 (n,), bs (p, n), p (k,), J (k, n), jd (k,))``, all
+  float64 arrays: the values of ``inertia_basis``, ``bias_basis``, ``task_point``, ``task_jacobian`` and
+  ``task_jdot_qdot`` at (q, dq) in one call (the per-tick fast path; Ds and bs stack the per-scale terms).
+  A filter uses it where present, the five methods otherwise; :func:`check_model` checks that the two agree.
 
-``Pendulum``, ``TwoLinkArm`` and ``PlanarChain`` implement all of it. A user's class is used exactly as
-given: the filter calls its methods and nothing else.
+The bundled ``Pendulum``, ``TwoLinkArm`` and ``PlanarChain`` implement all of it from compiled kernels
+(:mod:`.kernels`), and add ``energy_basis(q, dq) -> (e0, es (p,))`` (kinetic plus potential energy per
+unit scale, J), ``enclose_arrays(q_lo, q_hi, dq_lo, dq_hi)`` (the enclosure as 14 arrays: each term of
+``tick_terms`` as lo, hi) and, for compiled callers, ``kernel_kind`` / ``kernel_params`` for the entries of
+:mod:`.compiled`. A user's class is used exactly as given: the filter calls its methods and nothing else.
 """
 
 from __future__ import annotations
@@ -83,10 +90,12 @@ REQUIRED = ("n", "n_params", "inertia_basis", "bias_basis", "task_point", "task_
 
 
 def check_model(model) -> tuple[int, int, int]:
-    """Check that ``model`` implements :class:`RobotModel` with consistent shapes at q = 0.
+    """Check that ``model`` implements :class:`RobotModel` with consistent shapes at q = 0, and, where it
+    has the optional ``tick_terms(q, dq)``, that it returns the seven terms (D0 (n, n), Ds (p, n, n), b0 (n,),
+    bs (p, n), p (k,), J (k, n), jd (k,)) with the five methods' values at q = 0 and at one other state.
 
     Returns (n, p, k): joints, scales, task-point dimension. Raises InvalidParameterError naming what is
-    missing or mis-shaped and what was expected.
+    missing, mis-shaped or inconsistent and what was expected.
     """
     from ..errors import InvalidParameterError
 
@@ -130,7 +139,39 @@ def check_model(model) -> tuple[int, int, int]:
             f"model {type(model).__name__}: got task_point {pt.shape}, task_jacobian {J.shape}, task_jdot_qdot "
             f"{jd.shape}; expected (k,), (k, {n}), (k,) for a task point of k >= 1 coordinates."
         )
+    if callable(getattr(model, "tick_terms", None)):
+        _check_tick_terms(model, n, p, k)
     return n, p, k
+
+
+_TICK_TERMS = ("D0", "Ds", "b0", "bs", "p", "J", "jd")
+
+
+def _check_tick_terms(model, n: int, p: int, k: int) -> None:
+    """``model.tick_terms`` against the five protocol methods at q = dq = 0 and at q = 0.3, dq = -0.7 (rad, rad/s)."""
+    from ..errors import InvalidParameterError
+
+    name = type(model).__name__
+    shapes = ((n, n), (p, n, n), (n,), (p, n), (k,), (k, n), (k,))
+    for q, dq in ((np.zeros(n), np.zeros(n)), (np.full(n, 0.3), np.full(n, -0.7))):
+        got = tuple(model.tick_terms(q, dq))
+        got_shapes = [np.shape(t) for t in got]
+        if len(got) != 7 or any(a != b for a, b in zip(got_shapes, shapes, strict=False)):
+            raise InvalidParameterError(
+                f"model {name}.tick_terms: got {len(got)} terms of shapes {got_shapes}; expected (D0, Ds, b0, bs, p, "
+                f"J, jd) of shapes {list(shapes)}. Return those seven arrays, or remove tick_terms."
+            )
+        D0, Ds = model.inertia_basis(q)
+        b0, bs = model.bias_basis(q, dq)
+        want = (D0, Ds, b0, bs, model.task_point(q), model.task_jacobian(q), model.task_jdot_qdot(q, dq))
+        for term, a, b in zip(_TICK_TERMS, got, want, strict=True):
+            a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+            if not np.allclose(a, b, rtol=1e-9, atol=1e-9 * (1.0 + float(np.abs(b).max(initial=0.0)))):
+                raise InvalidParameterError(
+                    f"model {name}.tick_terms: its {term} at q={q.tolist()}, dq={dq.tolist()} differs from the protocol "
+                    f"methods' (max |difference| {float(np.abs(a - b).max()):.3g}); expected the same values. "
+                    "Make tick_terms return what inertia_basis, bias_basis and task_* return."
+                )
 
 
 def inertia(model, q, s) -> np.ndarray:

@@ -1,0 +1,68 @@
+"""Per-call cost of the bundled models' per-tick terms and enclosures (not a test: run as a script).
+
+    python tests/models/time_model_terms.py [--repeat 2000]
+
+Prints, per model, p50 / p99 in microseconds of: the five protocol methods called in turn (what the
+general filter called per tick before ``tick_terms``), ``tick_terms`` (one compiled call), ``enclose``
+(Enclosure objects) and ``enclose_arrays`` (arrays only), and ``potential_basis``. Timing is noisy on a
+shared machine: compare the ratios within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from safe_energy_gym.models import Pendulum, PlanarChain, TwoLinkArm
+
+MODELS = {
+    "pendulum": Pendulum(),
+    "arm": TwoLinkArm(),
+    "chain3-point": PlanarChain((0.5, 0.4, 0.3), link="point"),
+    "chain3-rod-arm-damp": PlanarChain((0.5, 0.4, 0.3), link="rod", armature=0.02, damping=0.1),
+}
+
+
+def _times(fn, repeat: int) -> tuple[float, float]:
+    fn()  # compile / warm
+    ts = np.empty(repeat)
+    for i in range(repeat):
+        t0 = time.perf_counter_ns()
+        fn()
+        ts[i] = time.perf_counter_ns() - t0
+    return float(np.percentile(ts, 50)) / 1e3, float(np.percentile(ts, 99)) / 1e3
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=2000)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    print(f"{'model':22s} {'call':16s} {'p50 us':>8s} {'p99 us':>8s}")
+    for name, m in MODELS.items():
+        q, dq = rng.uniform(-2, 2, m.n), rng.normal(0, 2, m.n)
+        r = np.full(m.n, 0.01)
+
+        def five(m=m, q=q, dq=dq):
+            m.inertia_basis(q)
+            m.bias_basis(q, dq)
+            m.task_point(q)
+            m.task_jacobian(q)
+            m.task_jdot_qdot(q, dq)
+
+        calls = {"five methods": five,
+                 "potential_basis": lambda m=m, q=q: m.potential_basis(q),
+                 "enclose": lambda m=m, q=q, dq=dq, r=r: m.enclose(q - r, q + r, dq - r, dq + r)}
+        if hasattr(m, "tick_terms"):
+            calls["tick_terms"] = lambda m=m, q=q, dq=dq: m.tick_terms(q, dq)
+        if hasattr(m, "enclose_arrays"):
+            calls["enclose_arrays"] = lambda m=m, q=q, dq=dq, r=r: m.enclose_arrays(q - r, q + r, dq - r, dq + r)
+        for cname, fn in calls.items():
+            p50, p99 = _times(fn, args.repeat)
+            print(f"{name:22s} {cname:16s} {p50:8.2f} {p99:8.2f}")
+
+
+if __name__ == "__main__":
+    main()
