@@ -190,6 +190,20 @@ def _load():
     return np.load(DATA)
 
 
+def _anchor(f, rec, t: int) -> None:
+    """Start tick t + 1 from the recorded filter state after tick t (identified box, applied torque).
+
+    The identification's slab comes from an energy difference of two ticks (cancellation: the energies are
+    1e3-1e6 times their difference) divided by small per-scale coefficients, and its box feeds the next
+    torques, which feed the next slab: a relative 1e-16 change (a reordered sum) grows along a closed loop
+    of identified ticks to a different box after ~1,000 ticks. So every tick is compared from the same
+    state, the recorded one (within RTOL of the replayed one, checked at every tick)."""
+    if not (np.array_equal(f.s_lo, rec["s_lo"][t]) and np.array_equal(f.s_hi, rec["s_hi"][t])):
+        f._set_box(rec["s_lo"][t], rec["s_hi"][t])
+    if f._prev is not None:
+        f._prev = (f._prev[0], f._prev[1], np.array(rec["u"][t], dtype=float), f._prev[3])
+
+
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_compiled_filter_replays_the_recorded_decisions(name):
     data = _load()
@@ -199,6 +213,8 @@ def test_compiled_filter_replays_the_recorded_decisions(name):
     for t in range(rec["u"].shape[0]):
         if rec["reset"][t]:
             f.reset()
+        elif f.identify and t > 0:
+            _anchor(f, rec, t - 1)
         before = f.total_uncertified
         u = np.array(f.filter_tick(rec["q"][t].tolist(), rec["dq"][t].tolist(), rec["u_ref"][t].tolist()))
         where = f"{name}, tick {t}"

@@ -21,7 +21,7 @@ by ~4 for smooth P).
 The worst-case *value* of L on a sub-box is bounded by c0 + max_k (BA_k . u - Ba_k) / Bd_k when every
 Bd_k > 0 (:func:`max_value`).
 
-Rounding: the grid values use float64 solves and determinants; the rows are tightened by a relative
+Rounding: the grid values use float64 adjugates and determinants (compiled, :mod:`.kernels`); the rows are tightened by a relative
 1e-9 of their magnitude (this is not an interval-verified computation).
 """
 
@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-ROW_SLACK = 1e-9
+from .kernels import ROW_SLACK, bernstein_transform, face_coefficients_packed, vertex_mu0, violation
 
 
 def _to_bernstein_matrix(d: int) -> np.ndarray:
@@ -55,6 +55,14 @@ class BernsteinGrid:
         t = np.linspace(0.0, 1.0, d + 1)
         self.nodes = np.array(list(itertools.product(t, repeat=p)))  # (G, p), G = (d + 1)^p
         self.G = self.nodes.shape[0]
+        self._sub: dict[int, np.ndarray] = {}
+
+    def sub_index(self, K: int) -> np.ndarray:
+        """The sub-box of each coefficient row (K * G,) (cached per K)."""
+        out = self._sub.get(K)
+        if out is None:
+            out = self._sub[K] = np.repeat(np.arange(K), self.G)
+        return out
 
     def points(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Grid points of each sub-box: lo, hi (K, p) -> (K * G, p)."""
@@ -63,13 +71,9 @@ class BernsteinGrid:
     def transform(self, values: np.ndarray, K: int, absolute: bool = False) -> np.ndarray:
         """Values on the grids (K * G, ...) -> Bernstein coefficients (K * G, ...) per sub-box; with
         ``absolute`` the transform by |M| (a bound on the coefficients' radii from the values' radii)."""
-        d1, p = self.d + 1, self.p
-        M = np.abs(self.M) if absolute else self.M
         tail = values.shape[1:]
-        v = values.reshape((K,) + (d1,) * p + tail)
-        for ax in range(p):
-            v = np.moveaxis(np.tensordot(M, v, axes=(1, ax + 1)), 0, ax + 1)
-        return v.reshape((K * self.G,) + tail)
+        flat = np.ascontiguousarray(values, dtype=float).reshape(K * self.G, -1)
+        return bernstein_transform(flat, self.M, K, self.p, bool(absolute)).reshape((K * self.G,) + tail)
 
 
 def split_box(lo, hi, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -107,41 +111,36 @@ class ScalePartition:
         self.K = self.lo.shape[0]
 
     def mu0(self, D0, Ds) -> np.ndarray:
-        """lambda_min(D(x0, s)) at every sub-box's vertices, (K, 2^p) (widened by a relative 1e-9)."""
-        lam = np.linalg.eigvalsh(D0 + np.tensordot(self.vertices, Ds, axes=(1, 0)))[:, 0]
-        lam = lam - 1e-9 * np.abs(lam) - 1e-300
-        return lam[self.vertex_index]
+        """lambda_min(D(x0, s)) at every sub-box's vertices, (K, 2^p) (widened by a relative 1e-9;
+        :func:`.kernels.vertex_mu0`)."""
+        return vertex_mu0(D0, Ds, self.vertices, self.vertex_index)
 
 
 def face_coefficients(grid: BernsteinGrid, D0, Ds, b0, bs, C, lo, hi):
-    """Bernstein coefficients of adj(D) c_f, c_f^T adj(D) b and det D for faces C (n, F) on sub-boxes lo, hi (K, p).
+    """Bernstein coefficients of adj(D) c_f, c_f^T adj(D) b and det D for faces C (n, F) on sub-boxes lo, hi (K, p)
+    (compiled: :func:`.kernels.face_coefficients_packed`, adjugate and determinant per grid point).
 
-    Returns BA (K*G, n, F), Ba (K*G, F), Bd (K*G,), and the sub-box index of each row (K*G,).
+    Returns BA (K*G, n, F), Ba (K*G, F), Bd (K*G,), the sub-box index of each row (K*G,) and the smallest
+    det D on the grid.
     """
-    K = lo.shape[0]
-    S = grid.points(lo, hi)  # (K*G, p)
-    D = D0 + np.tensordot(S, Ds, axes=(1, 0))  # (K*G, n, n)
-    b = b0 + S @ bs  # (K*G, n)
-    det = np.linalg.det(D)
-    Y = np.linalg.solve(D, np.broadcast_to(C, (S.shape[0],) + C.shape))  # (K*G, n, F)
-    A = Y * det[:, None, None]
-    a = np.einsum("gnf,gn->gf", A, b)
-    BA = grid.transform(A, K)
-    Ba = grid.transform(a, K)
-    Bd = grid.transform(det, K)
-    return BA, Ba, Bd, np.repeat(np.arange(K), grid.G), det.min()
+    BA, Ba, Bd, det_min = face_coefficients_packed(grid.nodes, grid.M, D0, Ds, b0, bs,
+                                                   np.ascontiguousarray(C, dtype=float), lo, hi)
+    return BA, Ba, Bd, grid.sub_index(lo.shape[0]), det_min
 
 
 def max_value(BA_f, Ba_f, Bd, c0: float, u, thr_rows=None) -> float:
     """Upper bound of max over the sub-boxes of L(u, s) - thr for one face (inf if some Bd_k <= 0);
-    thr_rows: the threshold of each row's sub-box (default 0: the bound of L itself)."""
-    if np.any(Bd <= 0.0):
-        return math.inf
-    num = BA_f @ np.asarray(u, dtype=float) - Ba_f
-    r = num / Bd + c0
-    if thr_rows is not None:
-        r = r - thr_rows
-    return float(r.max() + ROW_SLACK * (abs(r).max() + 1.0))
+    thr_rows: the threshold of each row's sub-box (default 0: the bound of L itself). BA_f (R, n),
+    Ba_f (R,), Bd (R,) (:func:`.kernels.violation` with one entry)."""
+    R = Bd.shape[0]
+    thr = np.zeros((1, R)) if thr_rows is None else np.asarray(thr_rows, dtype=float).reshape(1, R)
+    return violation(np.ascontiguousarray(BA_f, dtype=float).reshape(R, -1, 1),
+                     np.ascontiguousarray(Ba_f, dtype=float).reshape(R, 1), np.asarray(Bd, dtype=float),
+                     np.arange(R), _ZERO_POS, _ONE_SIGN, np.array([float(c0)]), thr, np.asarray(u, dtype=float))
 
 
-__all__ = ["BernsteinGrid", "ScalePartition", "face_coefficients", "max_value", "split_box"]
+_ZERO_POS = np.zeros(1, dtype=np.int64)
+_ONE_SIGN = np.ones(1)
+
+
+__all__ = ["ROW_SLACK", "BernsteinGrid", "ScalePartition", "face_coefficients", "max_value", "split_box"]

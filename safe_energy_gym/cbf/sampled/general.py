@@ -65,11 +65,44 @@ from ..base import SafetyFilter
 from ..braking import max_face_acceleration
 from ..constraints import JointLimits, JointVelocityLimits, PositionLimits, VelocityLimit
 from ..spec import SafetySpec
-from .bernstein import ROW_SLACK, BernsteinGrid, ScalePartition, face_coefficients, max_value
+from . import kernels as _k
+from .bernstein import BernsteinGrid, ScalePartition
 from .margins import capped_tick_margins, estimated_enclosure, tick_margins, tick_margins_estimated
-from .qpn import project_polyhedron
 
 POS, VEL = 0, 1
+_NO_ROWS = np.zeros(0, dtype=np.int64)
+
+
+class FaceData:
+    """Per-face data of one tick (:func:`.kernels.face_data`): normals ``C`` (F, n), ``c0`` (F,), the largest
+    admissible worst-case functional ``a_star`` (F,), ``h`` (F,) (h_s), ``axes`` (F,) (task axis or -1).
+    ``data[i]`` is the tuple (c (n,), c0, A*, h_s, task axis or None)."""
+
+    __slots__ = ("C", "a_star", "axes", "c0", "h")
+
+    def __init__(self, C, c0, a_star, h, axes) -> None:
+        self.C, self.c0, self.a_star, self.h, self.axes = C, c0, a_star, h, axes
+
+    def __len__(self) -> int:
+        return self.C.shape[0]
+
+    def __getitem__(self, i: int):
+        k = int(self.axes[i])
+        return self.C[i], float(self.c0[i]), float(self.a_star[i]), float(self.h[i]), (k if k >= 0 else None)
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
+
+def _entries(cols, sg, c0, thr, K: int):
+    """Row entries of the projection as arrays: columns (E,) int, signs (E,), c0 (E,), thresholds (E, K)."""
+    E = len(cols)
+    return (np.asarray(cols, dtype=np.int64).reshape(E), np.asarray(sg, dtype=float).reshape(E),
+            np.asarray(c0, dtype=float).reshape(E), np.asarray(thr, dtype=float).reshape(E, K))
+
+
+def _concat(a, b):
+    return tuple(np.concatenate([x, y]) for x, y in zip(a, b, strict=True))
 
 
 def _check(value, name: str, lo: float, hi: float, lo_open: bool = True) -> float:
@@ -153,6 +186,8 @@ class GeneralSampledFilter(SafetyFilter):
         self._enclose = model.enclose if self.rigorous else (
             lambda a, b, c, d: estimated_enclosure(model, a, b, c, d))
         self.psd = bool(getattr(model, "psd_basis", False))
+        tick_terms = getattr(model, "tick_terms", None)
+        self._tick_terms = tick_terms if callable(tick_terms) else None
         self.grid = BernsteinGrid(self.p, int(model.n))
         self._set_box(self.s_lo0, self.s_hi0)
         self._faces_from_spec(spec)
@@ -201,10 +236,11 @@ class GeneralSampledFilter(SafetyFilter):
         return tuple(zip(self.s_lo.tolist(), self.s_hi.tolist(), strict=True))
 
     def _energies(self, q, dq, D0, Ds, b0):
-        """(T0 + V0, [T_i + V_i], |b0|): kinetic plus potential energy per unit scale (J) at (q, dq)."""
+        """(T0 + V0, [T_i + V_i], |b0|): kinetic plus potential energy per unit scale (J) at (q, dq)
+        (:func:`.kernels.energies`)."""
         V0, Vs = self.model.potential_basis(q)
-        T = 0.5 * np.einsum("i,pij,j->p", dq, Ds, dq)
-        return 0.5 * float(dq @ D0 @ dq) + float(V0), T + np.asarray(Vs, dtype=float), float(np.abs(b0).max())
+        e0, a = _k.energies(dq, D0, Ds, float(V0), np.asarray(Vs, dtype=float))
+        return e0, a, float(np.abs(b0).max())
 
     def _identify(self, q1, dq1, E1) -> None:
         """Energy balance over the last tick (notes, section 4): with the torque u held (zero-order hold),
@@ -227,25 +263,9 @@ class GeneralSampledFilter(SafetyFilter):
             return
         if max(float(np.abs(dq0).max()), float(np.abs(dq1).max())) * self.dt > 0.02:
             return  # over 0.02 rad per tick a plant simulated at this rate departs from the energy balance
-        a = a1 - a0
-        w = float(u @ (q1 - q0))
-        r = w - (e01 - e00)
-        err = self.energy_tol * (abs(w) + float(np.abs(a) @ self.s_hi) + abs(e01 - e00)) + 1e-9
-        if float(np.abs(a) @ (self.s_hi - self.s_lo)) < 4.0 * err:
-            return  # too little information
-        lo, hi = self.s_lo.copy(), self.s_hi.copy()
-        for i in range(self.p):
-            if abs(a[i]) * (hi[i] - lo[i]) < 1e-3 * err:
-                continue
-            rest_lo = sum(min(a[j] * lo[j], a[j] * hi[j]) for j in range(self.p) if j != i)
-            rest_hi = sum(max(a[j] * lo[j], a[j] * hi[j]) for j in range(self.p) if j != i)
-            x1 = (r - err - rest_hi) / a[i]
-            x2 = (r + err - rest_lo) / a[i]
-            lo[i] = max(lo[i], min(x1, x2))
-            hi[i] = min(hi[i], max(x1, x2))
-        if np.any(lo > hi):
-            return
-        if np.any(lo > self.s_lo * (1.0 + 1e-3)) or np.any(hi < self.s_hi * (1.0 - 1e-3)):
+        status, lo, hi = _k.identify_box(a1 - a0, float(u @ (q1 - q0)), e01 - e00, self.s_lo, self.s_hi,
+                                         self.energy_tol)
+        if status == 3:  # narrowed (status 0: too little information, 1: empty, 2: no real narrowing)
             self.identified_ticks += 1
             self._set_box(lo, hi)
 
@@ -275,6 +295,11 @@ class GeneralSampledFilter(SafetyFilter):
                         faces.append((VEL, None, j, 1.0, v))
                         faces.append((VEL, None, j, -1.0, v))
         self.faces = faces
+        self._f_kind = np.array([f[0] for f in faces], dtype=np.int64)
+        self._f_axis = np.array([-1 if f[1] is None else f[1] for f in faces], dtype=np.int64)
+        self._f_joint = np.array([-1 if f[2] is None else f[2] for f in faces], dtype=np.int64)
+        self._f_sig = np.array([f[3] for f in faces], dtype=float)
+        self._f_bound = np.array([f[4] for f in faces], dtype=float)
         # spans of the position faces (for the braking estimate's speeds)
         spans = {}
         for c in cons:
@@ -302,43 +327,30 @@ class GeneralSampledFilter(SafetyFilter):
 
     # ------------------------------------------------------------------ per-tick terms
     def _terms(self, q: np.ndarray, dq: np.ndarray):
+        """(D0 (n, n), Ds (p, n, n), b0 (n,), bs (p, n), p (m,), J (m, n), jd (m,)) at (q, dq): one call of
+        the model's ``tick_terms`` where it has one, else its protocol functions one by one."""
         m = self.model
-        D0, Ds = m.inertia_basis(q)
-        b0, bs = m.bias_basis(q, dq)
-        D0 = np.asarray(D0, dtype=float)
-        Ds = np.asarray(Ds, dtype=float)
-        b0 = np.asarray(b0, dtype=float)
-        bs = np.asarray(bs, dtype=float)
-        p = np.asarray(m.task_point(q), dtype=float)
-        J = np.asarray(m.task_jacobian(q), dtype=float)
-        jd = np.asarray(m.task_jdot_qdot(q, dq), dtype=float)
-        return D0, Ds, b0, bs, p, J, jd
+        if self._tick_terms is not None:
+            D0, Ds, b0, bs, p, J, jd = self._tick_terms(q, dq)
+        else:
+            D0, Ds = m.inertia_basis(q)
+            b0, bs = m.bias_basis(q, dq)
+            p = m.task_point(q)
+            J = m.task_jacobian(q)
+            jd = m.task_jdot_qdot(q, dq)
+        f = np.ascontiguousarray
+        return (f(D0, dtype=float), f(Ds, dtype=float), f(b0, dtype=float), f(bs, dtype=float), f(p, dtype=float),
+                f(J, dtype=float), f(jd, dtype=float))
 
-    def _face_data(self, q, dq, p, J, jd, a_b: float):
-        """Per face: (c (n,), c0, A* (the largest admissible worst-case L over the tick), h_s, task axis)."""
-        out = []
-        n = self.n
-        for kind, k, j, sig, bound in self.faces:
-            if k is not None:
-                c = sig * J[k]
-                c0 = sig * jd[k]
-                v = sig * float(J[k] @ dq)
-                pos = p[k]
-            else:
-                c = np.zeros(n)
-                c[j] = sig
-                c0 = 0.0
-                v = sig * dq[j]
-                pos = q[j]
-            if kind == POS:
-                d = sig * (bound - pos)
-                h = d - self.eps_d - (v * v / (2.0 * a_b) if v > 0.0 else 0.0)
-                a_star = max_face_acceleration(d, v, self.dt, a_b, self.eps_d, self.lam, self.h_smooth)
-            else:
-                h = bound - self.eps_v - v
-                a_star = self.lam_v * h / self.dt if h > 0.0 else h / self.dt
-            out.append((c, c0, a_star, h, k))
-        return out
+    def _face_data(self, q, dq, p, J, jd, a_b: float) -> FaceData:
+        """Per face: c (n,), c0, A* (the largest admissible worst-case L over the tick), h_s, task axis
+        (:func:`.kernels.face_data`; ``data[i]`` gives face i's tuple)."""
+        C, c0, a_star, h = _k.face_data(np.asarray(q, dtype=float), np.asarray(dq, dtype=float),
+                                        np.asarray(p, dtype=float).reshape(-1), np.asarray(J, dtype=float).reshape(-1, self.n),
+                                        np.asarray(jd, dtype=float).reshape(-1), self._f_kind, self._f_axis,
+                                        self._f_joint, self._f_sig, self._f_bound, self.dt, float(a_b), self.eps_d,
+                                        self.eps_v, self.lam, self.h_smooth, self.lam_v)
+        return FaceData(C, c0, a_star, h, self._f_axis)
 
     def _fine_splits(self) -> int:
         return 2 * self.splits if self.p <= 2 else self.splits + 1
@@ -351,104 +363,79 @@ class GeneralSampledFilter(SafetyFilter):
         return tick_margins(qa, dqa, terms, part.lo, part.hi, part.mu0(D0, Ds), self.u_norm, self.dt, self._enclose,
                             max_levels=self.box_margin_levels)
 
-    def _threshold(self, marg, c_norm: float, c0: float, k, speed: float, a_star: float, estimated: bool = False,
-                   c=None):
-        """Per sub-box threshold thr_B on max_s L(u, s; x0) so that L stays <= A* over the tick.
+    def _active(self, data: FaceData, marg, speed: float, estimated: bool = False):
+        """Faces that may bind, as row entries (columns, signs +1, c0, thresholds thr_B per sub-box (E, K)),
+        and whether every sub-box's margins converged. A face cannot bind if for every sub-box the bound
+        |c| |qdd(x0)| + |c0| of |L| is below its threshold thr_B, the per sub-box threshold on
+        max_s L(u, s; x0) so that L stays <= A* over the tick:
 
         ``margins="rigorous"``: thr_B = A* - e_B with e_B of (M3) (whole torque box) or (M5) (torques whose
         rows cap |qdd(x0)|_2 per sub-box, ``marg.cap``) (:mod:`.margins`).
-        ``margins="estimated"``: the change of L over the tick is *assumed* to be at most
-        kappa_B |L(x0)| + e0_B, with kappa_B = kd dtheta_B, dtheta_B = |qd| dt + abar_B dt^2 / 2 (the angle, rad,
-        moved in the tick) and e0_B = kappa_B (|c0| + |c| g_B), g_B = max over the sub-box's vertices of
-        |b(x0, s)| / lambda_min(D(x0, s)); then L(x0) <= (A* - e0_B) / (1 + kappa_B) (A* >= e0_B) or
-        (A* - e0_B) / (1 - kappa_B) (otherwise) suffices (kappa_B < 1). Relative to L at the same scales, so
-        light and heavy corners of a sub-box are not mixed up. Returns (thr (K,), |L(x0)| bound (K,))."""
-        S = c_norm * marg.accel_bound0() + abs(c0)
-        if not estimated and self.margins == "rigorous":
-            return a_star - marg.face_drift(c_norm, k, c), S
-        dth = speed * self.dt + 0.5 * marg.abar * self.dt * self.dt
-        kap = np.minimum(self.kd * dth, 0.9)
-        e0 = kap * (abs(c0) + c_norm * marg.gbias)
-        num = a_star - e0
-        thr = np.where(num >= 0.0, num / (1.0 + kap), num / (1.0 - kap))
-        thr = np.where(marg.ok & (self.kd * dth < 0.9), thr, -np.inf)
-        return thr, S
-
-    def _active(self, data, marg, speed: float, estimated: bool = False):
-        """Faces that may bind: (column, sign +1, c0, threshold per sub-box (K,), task axis). A face cannot
-        bind if for every sub-box the bound |c| |qdd(x0)| + |c0| of |L| is below its threshold."""
-        active = []
+        ``margins="estimated"`` (:func:`.kernels.estimated_thresholds`): the change of L over the tick is
+        *assumed* to be at most kappa_B |L(x0)| + e0_B, with kappa_B = kd dtheta_B, dtheta_B = |qd| dt +
+        abar_B dt^2 / 2 (the angle, rad, moved in the tick) and e0_B = kappa_B (|c0| + |c| g_B), g_B = max over
+        the sub-box's vertices of |b(x0, s)| / lambda_min(D(x0, s)); then L(x0) <= (A* - e0_B) / (1 + kappa_B)
+        (A* >= e0_B) or (A* - e0_B) / (1 - kappa_B) (otherwise) suffices (kappa_B < 1). Relative to L at the
+        same scales, so light and heavy corners of a sub-box are not mixed up."""
         ok = bool(marg.ok.all())
-        for col, (c, c0, a_star, _h, k) in enumerate(data):
+        K = marg.ok.shape[0]
+        if estimated or self.margins == "estimated":
+            thr, act = _k.estimated_thresholds(data.C, data.c0, data.a_star, marg.ok, marg.abar, marg.gbias, speed,
+                                               self.dt, self.kd)
+            cols = np.flatnonzero(act)
+            return _entries(cols, np.ones(cols.size), data.c0[cols], thr[cols], K), ok
+        S0 = marg.accel_bound0()
+        cols, thrs = [], []
+        for col in range(len(data)):
+            c, c0, a_star, _h, k = data[col]
             cn = float(np.linalg.norm(c))
-            thr, S = self._threshold(marg, cn, c0, k, speed, a_star, estimated, c)
-            if ok and np.all(S <= thr):
+            thr = a_star - marg.face_drift(cn, k, c)
+            if ok and np.all(cn * S0 + abs(c0) <= thr):
                 continue
-            active.append((col, 1.0, c0, thr, k))
-        return active, ok
+            cols.append(col)
+            thrs.append(thr)
+        return _entries(cols, np.ones(len(cols)), data.c0[cols], thrs, K), ok
 
-    def _coefficients(self, x0_terms, data, part):
-        """Bernstein data (B2) on every sub-box of ``part`` of the det-scaled conditions of every face of
-        ``data`` (columns 0..F-1) and of the joint accelerations qdd_j (columns F..F+n-1, c = e_j, for the
-        caps of (M4)): (BA (R, n, F + n), Ba (R, F + n), Bd (R,), sub-box of each row (R,), min det on the grid)."""
+    def _coefficients(self, x0_terms, data: FaceData, part, cols=None):
+        """Bernstein data (B2) on every sub-box of ``part`` of the det-scaled conditions of the columns
+        ``cols`` (default all): a face f < F, or the joint acceleration qdd_j for column F + j (c = e_j, for the
+        caps of (M4)): (BA (R, n, E), Ba (R, E), Bd (R,), sub-box of each row (R,), min det on the grid,
+        position of each column in BA (F + n,), -1 if not computed) (:func:`.kernels.face_coefficients_packed`)."""
         D0, Ds, b0, bs = x0_terms
-        C = np.hstack([np.stack([f[0] for f in data], axis=1), np.eye(self.n)])  # (n, F + n)
-        return face_coefficients(self.grid, D0, Ds, b0, bs, C, part.lo, part.hi)
-
-    def _rows(self, coeffs, faces):
-        """Rows G u <= h (normalised), the sufficient conditions of (B2): for an entry (column, sign, c0,
-        thr per sub-box, _) the condition sign (L_col(u, s) - c0) + sign c0 <= thr, i.e.
-        sign BA_k u <= sign Ba_k + (thr - sign c0) Bd_k; redundant rows (true for every torque of the box)
-        are dropped."""
-        BA, Ba, Bd, sub, _ = coeffs
-        if not faces:
-            return np.zeros((0, self.n)), np.zeros(0)
-        cols = np.array([f[0] for f in faces])
-        sg = np.array([f[1] for f in faces])
-        c0 = np.array([f[2] for f in faces])
-        thr = np.stack([f[3] for f in faces])  # (E, K)
-        A = sg[:, None, None] * np.moveaxis(BA[:, :, cols], 2, 0)  # (E, R, n)
-        t = thr[:, sub] - (sg * c0)[:, None]  # (E, R)
-        Bc = Ba[:, cols].T  # (E, R)
-        with np.errstate(invalid="ignore"):
-            r = sg[:, None] * Bc + t * Bd[None, :]
-            reach = np.abs(A) @ self.U  # (E, R): max of the row's left side over the torque box
-            r = r - ROW_SLACK * (reach + np.abs(Bc) + np.abs(t) * np.abs(Bd)[None, :]) - 1e-300
-        r = np.where(np.isnan(r), -np.inf, r)
-        keep = reach > r  # rows true for every torque of the box are dropped
-        A, r = A[keep], r[keep]
-        nrm = np.linalg.norm(A, axis=1)
-        ok = nrm > 0.0
-        G, h = A[ok] / nrm[ok, None], r[ok] / nrm[ok] - 2e-9
-        if not ok.all():  # 0 <= negative: the set is empty
-            G, h = np.vstack([G, np.zeros((1, self.n))]), np.concatenate([h, [-1.0]])
-        return G, h
-
-    def _project(self, ur, coeffs, faces):
-        """Projection of u_ref onto the rows of ``faces`` and the torque box: (feasible, u)."""
-        if any(not np.all(np.isfinite(f[3])) for f in faces):
-            return False, None
-        G, h = self._rows(coeffs, faces)
-        if not np.all(np.isfinite(h)):
-            return False, None
-        with np.errstate(all="ignore"):  # an empty polyhedron may drive the dual iterate to overflow
-            u, feasible = project_polyhedron(ur, np.vstack([G, self._box_rows]), np.concatenate([h, self._box_rhs]),
-                                             tol=5e-10)
-        if feasible and np.all(np.isfinite(u)):
-            # the rows were tightened by 2e-9 (normalised): the solver's tolerance and the clip to the box
-            # (each <= 5e-10 per unit normal) stay inside that back-off
-            u = np.minimum(np.maximum(u, -self.U), self.U)
-            feasible = bool(np.all(G @ u <= h + 1.5e-9))
+        n = self.n
+        F = len(data)
+        if cols is None:
+            C = np.hstack([data.C.T, np.eye(n)])
+            pos = np.arange(F + n)
         else:
-            feasible = False
-        return feasible, (u if np.all(np.isfinite(u)) else None)
+            cols = np.asarray(cols, dtype=np.int64)
+            C = np.zeros((n, cols.size))
+            for i, col in enumerate(cols.tolist()):
+                if col < F:
+                    C[:, i] = data.C[col]
+                else:
+                    C[col - F, i] = 1.0
+            pos = np.full(F + n, -1, dtype=np.int64)
+            pos[cols] = np.arange(cols.size)
+        BA, Ba, Bd, det_min = _k.face_coefficients_packed(self.grid.nodes, self.grid.M, D0, Ds, b0, bs, C,
+                                                          part.lo, part.hi)
+        return BA, Ba, Bd, self.grid.sub_index(part.lo.shape[0]), det_min, pos
+
+    def _project(self, ur, coeffs, ent):
+        """Projection of u_ref onto the rows (B2) of the entries ``ent`` and the torque box: (feasible, u)
+        (:func:`.kernels.project_rows`; u None where no finite torque came out)."""
+        BA, Ba, Bd, sub, _, pos = coeffs
+        cols, sg, c0, thr = ent
+        status, u = _k.project_rows(ur, BA, Ba, Bd, sub, pos[cols], sg, c0, thr, self.U)
+        return status == 1, (u if status >= 0 else None)
 
     def _accel_caps(self, coeffs, u, K: int) -> np.ndarray:
         """Rigorous upper bound per sub-box and joint of |qdd_j(x0, u, s)| over the sub-box (K, n), rad/s^2,
         from the Bernstein coefficients of the columns e_j (inf where some det coefficient is <= 0)."""
-        BA, Ba, Bd, sub, _ = coeffs
-        F = BA.shape[2] - self.n
-        num = np.einsum("rnj,n->rj", BA[:, :, F:], np.asarray(u, dtype=float)) - Ba[:, F:]  # (R, n)
+        BA, Ba, Bd, sub, _, pos = coeffs
+        F = pos.shape[0] - self.n
+        cj = pos[F:]
+        num = np.einsum("rnj,n->rj", BA[:, :, cj], np.asarray(u, dtype=float)) - Ba[:, cj]  # (R, n)
         out = np.full((K, self.n), np.inf)
         if np.any(Bd <= 0.0):
             return out
@@ -459,36 +446,38 @@ class GeneralSampledFilter(SafetyFilter):
 
     def _capped(self, ur, qa, dqa, terms, data, part, coeffs, caps):
         """One attempt with per-sub-box, per-joint caps (K, n) on |qdd_j(x0)| (rad/s^2): margins (M4)-(M5),
-        face rows with thresholds A* - e_B, cap rows; returns (feasible, u, faces)."""
+        face rows with thresholds A* - e_B, cap rows; returns (feasible, u, entries)."""
         with np.errstate(over="ignore", invalid="ignore"):  # huge caps: inf bounds, not ok (never certified)
             marg = capped_tick_margins(qa, dqa, terms, part.lo, part.hi, caps, self.dt, self._enclose)
         if not marg.ok.all():
             return False, None, None
         active, _ = self._active(data, marg, float(np.linalg.norm(dqa)))
         F = len(data)
-        faces = list(active)
+        K = caps.shape[0]
         # the cap rows always: the margins and the skipped faces ("cannot bind") rely on them
-        for j in range(self.n):
-            for sg in (1.0, -1.0):
-                faces.append((F + j, sg, 0.0, caps[:, j], None))
-        feasible, u = self._project(ur, coeffs, faces)
-        return feasible, u, faces
+        cap_cols = np.repeat(F + np.arange(self.n), 2)
+        cap_sg = np.tile([1.0, -1.0], self.n)
+        cap_thr = np.repeat(caps.T, 2, axis=0)
+        ent = _concat(active, _entries(cap_cols, cap_sg, np.zeros(2 * self.n), cap_thr, K))
+        feasible, u = self._project(ur, coeffs, ent)
+        return feasible, u, ent
 
     def _solve(self, ur, qa, dqa, terms, data, part):
-        """(status, u, coeffs, faces): status 'free' (no face can bind), 'ok' or 'infeasible'.
+        """(status, u, coeffs, entries): status 'free' (no face can bind), 'ok' or 'infeasible'.
 
-        ``margins="estimated"``: one projection with the estimated margins. ``margins="rigorous"``: (1) the
-        whole-torque-box margins (M3): free, or a projection; (2) otherwise the acceleration-capped margins
-        (M4)-(M5) with caps from a seed torque (the projection with the estimated margins, then each
-        attempt's result), per sub-box 2x the seed's own |qdd_j| bound plus a floor; every certified torque
-        satisfies rows proven for its own caps."""
+        ``margins="estimated"``: one projection with the estimated margins (coefficients of the faces that may
+        bind only). ``margins="rigorous"``: (1) the whole-torque-box margins (M3): free, or a projection; (2)
+        otherwise the acceleration-capped margins (M4)-(M5) with caps from a seed torque (the projection with
+        the estimated margins, then each attempt's result), per sub-box 2x the seed's own |qdd_j| bound plus
+        a floor; every certified torque satisfies rows proven for its own caps."""
         D0, Ds, b0, bs = terms[:4]
         speed = float(np.linalg.norm(dqa))
         marg = self._margins(qa, dqa, terms, part)
         active, ok = self._active(data, marg, speed)
-        if not active and ok:
+        if not active[0].size and ok:
             return "free", None, None, active
-        coeffs = self._coefficients((D0, Ds, b0, bs), data, part)
+        rigorous = self.margins == "rigorous"
+        coeffs = self._coefficients((D0, Ds, b0, bs), data, part, None if rigorous else active[0])
         if coeffs[4] <= 0.0:
             self.margin_failures += 1
             return "infeasible", None, coeffs, active
@@ -497,36 +486,36 @@ class GeneralSampledFilter(SafetyFilter):
             feasible, u = self._project(ur, coeffs, active)
             if feasible:
                 return "ok", u, coeffs, active
-        if self.margins != "rigorous":
+        if not rigorous:
             self.margin_failures += not ok
             return "infeasible", u, coeffs, active
         # (2) capped margins, seeded by the estimated-margin projection
         m_est = self._margins(qa, dqa, terms, part, estimated=True)
         act_est, ok_est = self._active(data, m_est, speed, estimated=True)
         seed = np.minimum(np.maximum(ur, -self.U), self.U)
-        if act_est and ok_est:
+        if act_est[0].size and ok_est:
             _f, u_est = self._project(ur, coeffs, act_est)
             if u_est is not None:
                 seed = np.minimum(np.maximum(u_est, -self.U), self.U)
         K = part.lo.shape[0]
-        last_faces = active
+        last = active
         base = self._accel_caps(coeffs, seed, K)
         if np.all(np.isfinite(base)):
             # floor: what braking at a_b needs along the weakest face normal (and a share of the largest)
-            cmin = min([float(np.linalg.norm(d[0])) for d in data] + [1.0])
+            cmin = min([float(np.linalg.norm(c)) for c in data.C] + [1.0])
             floor = 2.0 * self.a_b / max(cmin, 1e-3)  # rad/s^2: enough to brake at a_b along the weakest normal
             caps0 = self.cap_growth * base + self.cap_floor * base.max(axis=1, keepdims=True)
             for e in self.cap_exponents:
                 # rounds: the seed's caps, then /4, x4, /16, /64, /256 (the best cap is not monotone), never
                 # below the floor
                 caps = np.maximum(caps0 * self.cap_shrink ** e, floor)
-                feasible, u2, faces = self._capped(ur, qa, dqa, terms, data, part, coeffs, caps)
-                if faces is not None:
-                    last_faces = faces
+                feasible, u2, ent = self._capped(ur, qa, dqa, terms, data, part, coeffs, caps)
+                if ent is not None:
+                    last = ent
                 if feasible:
-                    return "ok", u2, coeffs, faces
+                    return "ok", u2, coeffs, ent
         self.margin_failures += 1
-        return "infeasible", u, coeffs, last_faces
+        return "infeasible", u, coeffs, last
 
     # ------------------------------------------------------------------ the filter
     def filter_tick(self, q, dq, u_ref) -> tuple[float, ...]:
@@ -544,7 +533,7 @@ class GeneralSampledFilter(SafetyFilter):
         self._tick_state = (qa, dqa, E)
         terms = (D0, Ds, b0, bs, J, jd)
         data = self._face_data(qa, dqa, p, J, jd, self.a_b)
-        in_set = all(h >= 0.0 for _, _, _, h, _ in data)
+        in_set = bool(np.all(data.h >= 0.0))
         status, u, coeffs, active = self._solve(ur, qa, dqa, terms, data, self.part)
         if status == "infeasible":
             # refine the scale box once (k -> 2k pieces per scale) and try again
@@ -562,7 +551,7 @@ class GeneralSampledFilter(SafetyFilter):
         return self._finish(u_ref, u, False, dqa)
 
     def _finish(self, u_ref, u, certified: bool, dq) -> tuple[float, ...]:
-        out = tuple(float(v) for v in u)
+        out = tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(float(v) for v in u)
         rec = self._record(u_ref, out, bool(certified), False, dq) if _RECORD_TAKES_DQ else \
             self._record(u_ref, out, bool(certified), False)
         final = rec if rec is not None else out
@@ -571,18 +560,16 @@ class GeneralSampledFilter(SafetyFilter):
             self._prev = (qa, dqa, np.asarray(final, dtype=float), E)
         return final
 
+    def _brake_scales(self) -> np.ndarray:
+        """The nominal scales and every vertex of the scale box (1 + 2^p, p): where the brakes are taken."""
+        return np.vstack([self.s_nom[None, :], self._box_vertices])
+
     def _brakes(self, x0_terms, c) -> list:
         """Brake candidates for a face c: -u_max sign(D(s)^-1 c) at the nominal scales and at every vertex of
         the scale box (each minimises c^T D(s)^-1 u over the torque box at that s), and the largest torque
-        of the box along -c."""
-        D0, Ds = x0_terms[0], x0_terms[1]
-        S = np.vstack([self.s_nom[None, :], self._box_vertices])
-        Y = np.linalg.solve(D0 + np.tensordot(S, Ds, axes=(1, 0)), np.broadcast_to(c, (S.shape[0], self.n))[:, :, None])
-        out = list(np.unique(-self.U * np.sign(Y[:, :, 0]), axis=0))
-        nz = np.abs(c) > 0.0
-        if nz.any():  # torque along -c: c^T D(s)^-1 c > 0 decelerates for every s
-            out.append(-c * float(np.min(self.U[nz] / np.abs(c[nz]))))
-        return out
+        of the box along -c (:func:`.kernels.brake_candidates`)."""
+        return list(_k.brake_candidates(x0_terms[0], x0_terms[1], self._brake_scales(), np.asarray(c, dtype=float),
+                                        self.U))
 
     def _robust_brake(self, coeffs, col: int, c0: float, thr):
         """argmin over the torque box of the Bernstein bound of max_s L(u, s) - thr_B for the face of column
@@ -591,9 +578,10 @@ class GeneralSampledFilter(SafetyFilter):
         import osqp
         from scipy import sparse
 
-        BA, Ba, Bd, sub, _ = coeffs
-        A_rows = np.hstack([BA[:, :, col], -Bd[:, None]])
-        ub = Ba[:, col] + (thr[sub] - c0) * Bd
+        BA, Ba, Bd, sub, _, pos = coeffs
+        j = int(pos[col])
+        A_rows = np.hstack([BA[:, :, j], -Bd[:, None]])
+        ub = Ba[:, j] + (thr[sub] - c0) * Bd
         n = self.n
         A = sparse.csc_matrix(np.vstack([A_rows, np.hstack([np.eye(n), np.zeros((n, 1))])]))
         lo = np.concatenate([np.full(A_rows.shape[0], -np.inf), -self.U])
@@ -609,32 +597,27 @@ class GeneralSampledFilter(SafetyFilter):
             return None
         return np.clip(res.x[:n], -self.U, self.U)
 
-    def _violation(self, u, coeffs, faces) -> float:
-        """Rigorous upper bound (from the Bernstein coefficients, :func:`.bernstein.max_value`) of the
+    def _violation(self, u, coeffs, ent) -> float:
+        """Rigorous upper bound (from the Bernstein coefficients, :func:`.kernels.violation`) of the
         worst-case violation max over entries and scales of sign L_col(u, s) - threshold (acceleration units)."""
         if coeffs is None:
             return math.inf
-        BA, Ba, Bd, sub, _ = coeffs
-        worst = -math.inf
-        for col, sg, c0, thr, _k in faces:
-            worst = max(worst, max_value(sg * BA[:, :, col], sg * Ba[:, col], Bd, sg * c0, u, thr[sub]))
-        return worst
+        BA, Ba, Bd, sub, _, pos = coeffs
+        cols, sg, c0, thr = ent
+        return _k.violation(BA, Ba, Bd, sub, pos[cols], sg, c0, thr, np.asarray(u, dtype=float))
 
-    def _fallback(self, u_clip, u_last, x0_terms, faces, coeffs, data) -> np.ndarray:
+    def _fallback(self, u_clip, u_last, x0_terms, ent, coeffs, data) -> np.ndarray:
         """No admissible torque: the candidate (agent torque clipped, zero, the projection's last iterate,
-        each face's brake) with the smallest bound of the worst-case violation of the faces (caps ignored)."""
-        U = self.U
+        each face's brake) with the smallest bound of the worst-case violation of the faces (caps ignored)
+        (:func:`.kernels.fallback_torque`)."""
         F = len(data)
-        faces = [f for f in faces if f[0] < F]
-        cands = [u_clip, np.zeros(self.n), np.minimum(np.maximum(np.asarray(u_last, float), -U), U)]
-        for f in faces:
-            cands += self._brakes(x0_terms, data[f[0]][0])
-        best, best_v = cands[0], math.inf
-        for u in cands:
-            v = self._violation(u, coeffs, faces)
-            if v < best_v:
-                best, best_v = u, v
-        return best
+        keep = ent[0] < F
+        cols, sg, c0, thr = (x[keep] for x in ent)
+        if coeffs is None:
+            return u_clip
+        BA, Ba, Bd, sub, _, pos = coeffs
+        return _k.fallback_torque(u_clip, np.asarray(u_last, dtype=float), x0_terms[0], x0_terms[1],
+                                  self._brake_scales(), data.C[cols], self.U, BA, Ba, Bd, sub, pos[cols], sg, c0, thr)
 
     # ------------------------------------------------------------------ braking authority (estimate)
     def _sample_state(self, rng, speed_cap: float | None):
@@ -693,11 +676,14 @@ class GeneralSampledFilter(SafetyFilter):
                     continue
                 speed = float(np.linalg.norm(dq))
                 worst_here = math.inf
+                # worst-case L of each face's brake over the tick (+ margin) = the violation of A* = 0
+                thr_all, _ = _k.estimated_thresholds(data.C, data.c0, np.zeros(len(data)), marg.ok, marg.abar,
+                                                     marg.gbias, speed, self.dt, self.kd)
+                K = thr_all.shape[1]
                 for i in pos + vel:
                     c, c0, _, _, k = data[i]
-                    # worst-case L of the face's brake over the tick (+ margin) = the violation of A* = 0
-                    thr = self._threshold(marg, float(np.linalg.norm(c)), c0, k, speed, 0.0, estimated=True)[0]
-                    face = [(i, 1.0, c0, thr, k)]
+                    thr = thr_all[i]
+                    face = _entries([i], [1.0], [c0], thr, K)
                     best = min(self._violation(u, coeffs, face) for u in self._brakes((D0, Ds), c))
                     if best > -1.0:  # the simple brakes do not decelerate well: the best robust torque (LP)
                         u_lp = self._robust_brake(coeffs, i, c0, thr)

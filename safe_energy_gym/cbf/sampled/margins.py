@@ -47,6 +47,7 @@ import math
 import numpy as np
 
 from ...models.protocol import Enclosure
+from .kernels import estimated_margins
 
 
 def estimated_enclosure(model, q_lo, q_hi, dq_lo, dq_hi) -> Enclosure:
@@ -319,18 +320,11 @@ def tick_margins_estimated(x0_terms, sub_lo, sub_hi, mu0_vertices, u_norm: float
     """*Estimated* per-sub-box acceleration bound, from the tick-start state only (no enclosure, no fixed
     point): abar_B = growth x max over B's vertices of (|u_max| + |b(x0, s_v)|) / lambda_min(D(x0, s_v))
     (the ratio is quasi-convex in s, so this is the maximum over B *at x0*; how much it grows inside the
-    tick is not bounded, hence ``growth``)."""
+    tick is not bounded, hence ``growth``). Compiled: :func:`.kernels.estimated_margins`."""
     b0, bs = x0_terms[2], x0_terms[3]
-    K = sub_lo.shape[0]
-    verts = _vertices(sub_lo, sub_hi)
-    bv = b0 + verts @ bs  # (K, 2^p, n)
-    num = u_norm + np.linalg.norm(bv, axis=2)
-    out = TickMargins(K, int(np.asarray(x0_terms[4]).shape[0]))
-    out.ok = mu0_vertices.min(axis=1) > 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / np.where(mu0_vertices > 0, mu0_vertices, 1.0)
-        out.abar = np.where(out.ok, growth * (num * inv).max(axis=1), np.inf)
-        out.gbias = np.where(out.ok, (np.linalg.norm(bv, axis=2) * inv).max(axis=1), np.inf)
+    out = TickMargins(sub_lo.shape[0], int(np.asarray(x0_terms[4]).shape[0]))
+    out.ok, out.abar, out.gbias = estimated_margins(np.asarray(b0, dtype=float), np.asarray(bs, dtype=float),
+                                                    sub_lo, sub_hi, mu0_vertices, float(u_norm), float(growth))
     return out
 
 
