@@ -96,13 +96,13 @@ class SafetyTally:
             dones = dones.tolist()
         d = {
             "steps": num_envs,
-            "violations": sum(1 for c in cost if c > 0),
+            "violations": len([c for c in cost if c > 0]),
             "violation_ticks": sum(map(int, ticks)),
-            "interventions": sum(1 for x in intervened if x),
+            "interventions": len([x for x in intervened if x]),
             "fallbacks": sum(map(int, fallbacks)),
             "uncertified_ticks": sum(map(int, uncertified)),
-            "uncertified_steps": sum(1 for x in certified if not x),
-            "episodes": 0 if dones is None else sum(1 for x in dones[:num_envs] if x),
+            "uncertified_steps": len([x for x in certified if not x]),
+            "episodes": 0 if dones is None else len([x for x in dones[:num_envs] if x]),
         }
         h_min = math.inf
         for h in hs:

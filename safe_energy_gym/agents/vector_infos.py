@@ -106,7 +106,10 @@ def info_column(infos: dict[str, Any], key: str, num_envs: int, default: Any = N
         return None
     else:
         rows = [to_python(value)] * num_envs
-    return _masked(rows, infos.get("_" + key), num_envs, default)
+    flags = _flags(infos.get("_" + key), num_envs)
+    if flags is None:
+        return rows
+    return [row if flag else default for row, flag in zip(rows, flags)] if flags else None
 
 
 def info_columns(infos: dict[str, Any], key: str, num_envs: int,
@@ -118,15 +121,15 @@ def info_columns(infos: dict[str, Any], key: str, num_envs: int,
         return [[default] * num_envs for _, default in subs]
     if not isinstance(value, dict):
         return None
-    mask = infos.get("_" + key)
+    flags = _flags(infos.get("_" + key), num_envs)
+    if flags == []:
+        return None
     out = []
     for sub, default in subs:
         rows = info_column(value, sub, num_envs, default)
-        if rows is not None and mask is not None:
-            rows = _masked(rows, mask, num_envs, default)
         if rows is None:
             return None
-        out.append(rows)
+        out.append(rows if flags is None else [row if flag else default for row, flag in zip(rows, flags)])
     return out
 
 
@@ -134,14 +137,12 @@ def info_columns(infos: dict[str, Any], key: str, num_envs: int,
 _ABSENT = object()
 
 
-def _masked(rows: list, mask: Any, num_envs: int, default: Any) -> list | None:
-    """``rows`` with ``default`` where the ``"_key"`` mask ``mask`` is False (None: no mask); None for a mask
-    of another length than ``num_envs``."""
+def _flags(mask: Any, num_envs: int) -> list | None:
+    """A ``"_key"`` mask as a list of ``num_envs`` flags; None where there is no mask or it is all True (every
+    env has the key); ``[]`` for a mask of another length (the caller refuses it)."""
     if mask is None:
-        return rows
+        return None
     m = mask.tolist() if type(mask) is np.ndarray else list(mask)
     if len(m) != num_envs:
-        return None
-    if all(m):
-        return rows
-    return [row if flag else default for row, flag in zip(rows, m)]
+        return []
+    return None if all(m) else m
