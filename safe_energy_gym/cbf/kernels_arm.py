@@ -33,7 +33,8 @@ from .qp2 import project_polygon_rows
 C_L, C_G, C_U0, C_U1, C_DT, C_AB, C_LAM, C_HS, C_EPSD, C_EPSV, C_DRIFT, C_LAMV, C_MAXEX, C_IDENT = range(14)
 C_HASVEL, C_VAXIS, C_VMAX, C_BOX0 = 14, 15, 16, 17  # C_BOX0..C_BOX0 + 3: the declared mass box
 C_FACES = 21  # 4 faces x (k, sigma, bound)
-CFG_SIZE = C_FACES + 12
+C_SCREEN = C_FACES + 12  # 1.0: skip the exact worst case of rows the screening bound clears (same decisions)
+CFG_SIZE = C_FACES + 13
 # ---- per-env state indices
 S_BOX, S_PREV, S_HASPREV, S_TICKNO, S_NOTCONV, S_INFEAS, S_ROUNDS = 0, 4, 10, 11, 12, 13, 14
 ST_SIZE = 15
@@ -45,21 +46,27 @@ N_ACT = 5  # at most 4 faces + 1 velocity limit
 #: with the plant integrated at the tick and at 1e-4 s (measured, not proven).
 ID_MAX_TURN = 0.2
 POLY_CAP = 64  # Sutherland-Hodgman on 4 strips: at most doubles per strip from 4 vertices
-ACT_W = 12  # per active functional: 6 pieces of (A2), A*, S(u) = s0 + s1 |u0| + s2 |u1|, margin ka, kb
+#: per active functional: 6 pieces of (A2), A*, S(u) = s0 + s1 |u0| + s2 |u1|, margin ka, kb, then the
+#: mass-only part of the screening bound (:func:`screen_ranges`) and the exact left side at the clipped
+#: reference (NaN where it was screened out)
+ACT_W = 14
+A_SCREEN, A_LHS0 = 12, 13
 W_ACT, W_POLY, W_ROWS = 0, N_ACT * ACT_W, N_ACT * ACT_W + 4 * POLY_CAP
 
 
 def make_cfg(l, g, u_max, dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange, identify,
-             velocity, box0, faces) -> np.ndarray:
+             velocity, box0, faces, screen: bool = True) -> np.ndarray:
     """The settings array (see the module docstring). velocity: (axis, v_max) or None; faces: 4 rows of
-    (axis k, sigma, bound m)."""
+    (axis k, sigma, bound m); screen: use :func:`screened_out` (False: every row's exact worst case is
+    evaluated; the decisions are the same, tests compare the two)."""
     cfg = np.zeros(CFG_SIZE)
     cfg[:14] = (l, g, u_max[0], u_max[1], dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange,
                 1.0 if identify else 0.0)
     if velocity is not None:
         cfg[C_HASVEL], cfg[C_VAXIS], cfg[C_VMAX] = 1.0, velocity[0], velocity[1]
     cfg[C_BOX0:C_BOX0 + 4] = box0
-    cfg[C_FACES:] = np.asarray(faces, dtype=np.float64).reshape(12)
+    cfg[C_FACES:C_FACES + 12] = np.asarray(faces, dtype=np.float64).reshape(12)
+    cfg[C_SCREEN] = 1.0 if screen else 0.0
     return cfg
 
 
@@ -191,6 +198,55 @@ def drift_margin(a, u0, u1):
 
 
 @njit(error_model="numpy")
+def screen_ranges(s2, box):
+    """Ranges over the mass box of the four mass factors of (A2): with D_m = m1 + s^2 m2,
+    L(u, m) = (al1 f1 + al2 f2 - beta f3 - gamma f4) / l^2 + c0, f1 = m1 / (m2 D_m), f2 = 1 / D_m,
+    f3 = m1 / D_m, f4 = m2 / D_m (kg^-1 or 1). Each is monotone in m1 and in m2 (f1, f3 increase with m1 and
+    decrease with m2; f2 decreases with both; f4 decreases with m1 and increases with m2), so its range
+    is its value at two corners. Returns (f1lo, f1hi, f2lo, f2hi, f3lo, f3hi, f4lo, f4hi)."""
+    m1lo, m1hi, m2lo, m2hi = box[0], box[1], box[2], box[3]
+    d_ll, d_lh, d_hl, d_hh = m1lo + s2 * m2lo, m1lo + s2 * m2hi, m1hi + s2 * m2lo, m1hi + s2 * m2hi
+    return (m1lo / (m2hi * d_lh), m1hi / (m2lo * d_hl), 1.0 / d_hh, 1.0 / d_ll, m1lo / d_lh, m1hi / d_hl,
+            m2lo / d_hl, m2hi / d_lh)
+
+
+@njit(error_model="numpy")
+def _hi(c, lo, hi):
+    """max of c * f over f in [lo, hi] (lo, hi >= 0)."""
+    return c * hi if c > 0.0 else c * lo
+
+
+@njit(error_model="numpy")
+def screen_const(a, fr, inv_l2):
+    """The torque-free part of :func:`screen_bound` for row a: max over the box of (-beta f3 - gamma f4) / l^2
+    + c0."""
+    return (_hi(-a[3], fr[4], fr[5]) + _hi(-a[4], fr[6], fr[7])) * inv_l2 + a[5]
+
+
+@njit(error_model="numpy")
+def screen_bound(a, u0, u1, fr, inv_l2):
+    """An upper bound on max over the mass box of L(u, m) (m/s^2): each term of (A2) bounded by itself over
+    the ranges ``fr`` of :func:`screen_ranges` (the sum of the maxima bounds the maximum of the sum), so
+    >= :func:`worst`'s value; tight when the identified box is small. a[A_SCREEN] holds
+    :func:`screen_const`."""
+    al1 = a[0] * u0
+    al2 = a[1] * u0 + a[2] * u1
+    return (_hi(al1, fr[0], fr[1]) + _hi(al2, fr[2], fr[3])) * inv_l2 + a[A_SCREEN]
+
+
+@njit(error_model="numpy")
+def screened_out(a, u0, u1, fr, inv_l2, level, mag):
+    """True if the exact left side of row a at u (:func:`tick_lhs`: worst case + drift margin) is certainly
+    below ``level`` (mag: the size of the numbers ``level`` was computed from): the screening bound plus the
+    drift margin stays below it by more than 1e-9 of the magnitudes involved, which covers the rounding of
+    all these computations (their errors are ~1e-16 of the same magnitudes: S(u) bounds |each term| of
+    (A2)). NaN anywhere gives False (the exact path runs)."""
+    S = a[7] + a[8] * abs(u0) + a[9] * abs(u1)
+    ub = screen_bound(a, u0, u1, fr, inv_l2) + S * (a[10] + a[11] * S)
+    return ub <= level - 1e-9 * (1.0 + abs(level) + abs(ub) + S + mag)
+
+
+@njit(error_model="numpy")
 def tick_lhs(a, u0, u1, s2, box, lv):
     """The left side of the tick constraint of row a at torque u: (exact max over the mass box of
     L(u, m) + the drift margin at u, the argmax m1, m2)."""
@@ -283,6 +339,15 @@ def _clip_box(box, strips, poly):
     """Bounding box of {m in box : a m1 + b m2 <= c for (a, b, c) in strips}, written into ``box``;
     False (box unchanged) if empty (Sutherland-Hodgman; poly: (2, POLY_CAP, 2) buffers)."""
     m1lo, m1hi, m2lo, m2hi = box[0], box[1], box[2], box[3]
+    inside = True  # every corner on the inner side of every strip: the clipping keeps the box as it is
+    for h in range(strips.shape[0]):
+        a, b, c = strips[h, 0], strips[h, 1], strips[h, 2]
+        if not (a * m1lo + b * m2lo - c <= 0.0 and a * m1hi + b * m2lo - c <= 0.0
+                and a * m1hi + b * m2hi - c <= 0.0 and a * m1lo + b * m2hi - c <= 0.0):
+            inside = False
+            break
+    if inside:
+        return True
     cur = 0
     P = poly[0]
     P[0, 0], P[0, 1], P[1, 0], P[1, 1] = m1lo, m2lo, m1hi, m2lo
@@ -392,11 +457,20 @@ def _brake(w, U):
 
 
 @njit(error_model="numpy")
-def _violation(act, n, u0, u1, s2, box, lv):
-    """max over the active functionals of (exact worst case over the box - bound); -inf if none."""
+def _violation(act, n, u0, u1, s2, box, lv, fr, inv_l2, stop, cached, screen):
+    """max over the active functionals of (exact worst case over the box - bound); -inf if none. Rows whose
+    screening bound shows they cannot raise the running max are not evaluated, and the scan ends once the
+    max reaches ``stop`` (the caller only asks whether it is < stop): neither changes the answer to that
+    question. cached: u is the clipped reference, whose exact left sides the first round stored."""
     v = -math.inf
     for i in range(n):
-        v = _pmax(v, tick_lhs(act[i], u0, u1, s2, box, lv)[0] - act[i, 6])
+        a = act[i]
+        if screen and v > -math.inf and screened_out(a, u0, u1, fr, inv_l2, v + a[6], abs(v) + abs(a[6])):
+            continue
+        lhs = a[A_LHS0] if cached and a[A_LHS0] == a[A_LHS0] else tick_lhs(a, u0, u1, s2, box, lv)[0]
+        v = _pmax(v, lhs - a[6])
+        if v >= stop:
+            return v
     return v
 
 
@@ -418,13 +492,24 @@ def solve_tick(cfg, st, act, n_act, s2, inside, rows, ur0, ur1, w1, w2):
     rounds = 0
     converged = True
     max_ex = int(cfg[C_MAXEX])
+    # the screening bound (screen_bound) skips the exact worst case of rows it shows hold at the point
+    fr = screen_ranges(s2, box)
+    inv_l2 = 1.0 / (lv * lv)
+    screen = cfg[C_SCREEN] != 0.0
+    for i in range(n_act):
+        act[i, A_SCREEN] = screen_const(act[i], fr, inv_l2)
+        act[i, A_LHS0] = math.nan
     while n_act > 0:
         added = False
         for i in range(n_act):
             rhs = act[i, 6]
+            if screen and screened_out(act[i], x, y, fr, inv_l2, rhs, 0.0):
+                continue  # the exact test below would pass: val <= rhs
             val, m1, m2 = tick_lhs(act[i], x, y, s2, box, lv)
             if val != val or rhs != rhs:
                 return 0.0, 0.0, False, True
+            if rounds == 0:
+                act[i, A_LHS0] = val
             if val > rhs:
                 rows[m, 0], rows[m, 1], rows[m, 2] = cut_row(act[i], x, y, m1, m2, s2, lv, backoff)
                 m += 1
@@ -457,7 +542,7 @@ def solve_tick(cfg, st, act, n_act, s2, inside, rows, ur0, ur1, w1, w2):
             cx, cy = 0.0, 0.0
         else:
             cx, cy = _brake(w1, U0), _brake(w2, U1)
-        v = _violation(act, n_act, cx, cy, s2, box, lv)
+        v = _violation(act, n_act, cx, cy, s2, box, lv, fr, inv_l2, bv, c == 1, screen)
         if v < bv:
             bx, by, bv = cx, cy, v
     return bx, by, inside and bv <= 0.0, False

@@ -19,20 +19,28 @@ from ._jit import njit
 
 
 @njit(error_model="numpy")
-def _feasible(x: float, y: float, rows, m: int, tol: float) -> bool:
+def _feasible(x: float, y: float, rows, m: int, tol: float, first: int):
+    """(every row i < m holds at (x, y) within tol, a row that fails or ``first``). Row ``first`` (the last
+    failing row, a likely witness) is tested before the others: the answer is the same in any order."""
+    if rows[first, 0] * x + rows[first, 1] * y - rows[first, 2] > tol:
+        return False, first
     for i in range(m):
         if rows[i, 0] * x + rows[i, 1] * y - rows[i, 2] > tol:
-            return False
-    return True
+            return False, i
+    return True, first
 
 
 @njit(error_model="numpy")
-def _worst_violation(x: float, y: float, rows, m: int) -> float:
+def _worst_violation(x: float, y: float, rows, m: int, stop: float) -> float:
+    """max(0, max_i rows[i] . (x, y, -1)); the scan ends as soon as the running max reaches ``stop`` (the
+    caller only asks whether the result is < stop, which the early end cannot change)."""
     worst = 0.0
     for i in range(m):
         v = rows[i, 0] * x + rows[i, 1] * y - rows[i, 2]
         if v > worst:
             worst = v
+            if worst >= stop:
+                return worst
     return worst
 
 
@@ -40,7 +48,15 @@ def _worst_violation(x: float, y: float, rows, m: int) -> float:
 def project_polygon_rows(ux: float, uy: float, rows, m: int, tol: float = 1e-9):
     """(x, y, feasible): the projection of (ux, uy) onto {u : rows[i, 0] x + rows[i, 1] y <= rows[i, 2],
     i < m}; rows: float64 array of shape (>= m, 3). If the set is empty: the candidate (u_ref, single-row
-    projections, pairwise vertices) with the smallest worst row violation (the first such), and False."""
+    projections, pairwise vertices) with the smallest worst row violation (the first such), and False.
+
+    Candidates in a fixed order (single-row projections of the violated rows, then the vertices of (violated
+    row i, row j)); the first that passes the tests is returned. Only the cost of rejecting one changes with
+    the order of the tests (a conjunction, no side effects): the vertex's feasibility against the row that
+    rejected the last candidate comes first, then its KKT multipliers, then every row. A vertex (i, j) with
+    j < i and row j also violated was already tried as (j, i): the same point and multipliers bit for bit
+    (every product and difference only swaps operands or signs), so it is skipped unless its near-parallel
+    test, whose product order differs, could decide otherwise."""
     any_violated = False
     for i in range(m):
         if rows[i, 0] * ux + rows[i, 1] * uy - rows[i, 2] > tol:
@@ -48,6 +64,7 @@ def project_polygon_rows(ux: float, uy: float, rows, m: int, tol: float = 1e-9):
             break
     if not any_violated:
         return ux, uy, True
+    wit = 0  # the row that rejected the last candidate
     for i in range(m):
         ax, ay, b = rows[i, 0], rows[i, 1], rows[i, 2]
         if not ax * ux + ay * uy - b > tol:
@@ -57,28 +74,41 @@ def project_polygon_rows(ux: float, uy: float, rows, m: int, tol: float = 1e-9):
             continue
         s = (ax * ux + ay * uy - b) / n2
         x, y = ux - s * ax, uy - s * ay
-        if _feasible(x, y, rows, m, tol):
+        ok, wit = _feasible(x, y, rows, m, tol, wit)
+        if ok:
             return x, y, True  # KKT holds (multiplier s > 0): the optimum
     for i in range(m):
         ax, ay, b = rows[i, 0], rows[i, 1], rows[i, 2]
         if not ax * ux + ay * uy - b > tol:
             continue
+        na = abs(ax) + abs(ay)
         for j in range(m):
             cx, cy, c = rows[j, 0], rows[j, 1], rows[j, 2]
             det = ax * cy - ay * cx
-            if abs(det) < 1e-12 * (abs(ax) + abs(ay)) * (abs(cx) + abs(cy)) + 1e-300:
+            nc = abs(cx) + abs(cy)
+            thr = 1e-12 * na * nc + 1e-300
+            if abs(det) < thr:
                 continue
+            if j < i and cx * ux + cy * uy - c > tol and (abs(det) < 1e-12 * nc * na + 1e-300) == (abs(det) < thr):
+                continue  # tried as (j, i), with the same outcome
             x = (b * cy - ay * c) / det
             y = (ax * c - b * cx) / det
+            if rows[wit, 0] * x + rows[wit, 1] * y - rows[wit, 2] > tol:
+                continue
             rx, ry = ux - x, uy - y
             # KKT multipliers: u_ref - u = li a_i + lj a_j
             li = (rx * cy - ry * cx) / det
+            if not li >= -tol:
+                continue
             lj = (ax * ry - ay * rx) / det
-            if li >= -tol and lj >= -tol and _feasible(x, y, rows, m, tol):
+            if not lj >= -tol:
+                continue
+            ok, wit = _feasible(x, y, rows, m, tol, wit)
+            if ok:
                 return x, y, True
     # Empty set: the least-violating of u_ref, the single projections and the vertices (first minimum).
     bx, by = ux, uy
-    bv = _worst_violation(ux, uy, rows, m)
+    bv = _worst_violation(ux, uy, rows, m, np.inf)
     for i in range(m):
         ax, ay, b = rows[i, 0], rows[i, 1], rows[i, 2]
         n2 = ax * ax + ay * ay
@@ -86,7 +116,7 @@ def project_polygon_rows(ux: float, uy: float, rows, m: int, tol: float = 1e-9):
             s = (ax * ux + ay * uy - b) / n2
             if s > 0.0:
                 x, y = ux - s * ax, uy - s * ay
-                v = _worst_violation(x, y, rows, m)
+                v = _worst_violation(x, y, rows, m, bv)
                 if v < bv:
                     bx, by, bv = x, y, v
     for i in range(m):
@@ -96,7 +126,7 @@ def project_polygon_rows(ux: float, uy: float, rows, m: int, tol: float = 1e-9):
             det = ax * cy - ay * cx
             if abs(det) > 1e-300:
                 x, y = (b * cy - ay * c) / det, (ax * c - b * cx) / det
-                v = _worst_violation(x, y, rows, m)
+                v = _worst_violation(x, y, rows, m, bv)
                 if v < bv:
                     bx, by, bv = x, y, v
     return bx, by, False
