@@ -67,6 +67,42 @@ def _tally_pair(infos_seq, num_envs, dones_seq=None):
     return by_arrays, by_dicts
 
 
+def _deferred_pair(infos_seq, num_envs, dones_seq, pending_steps, read_every):
+    """The tally fed the adapter's way (VectorStepInfos carrying the batched arrays: counted later, many steps at
+    once) and the tally fed the per-env dicts, compared whenever read."""
+    deferred, by_dicts = SafetyTally(), SafetyTally()
+    deferred.PENDING_STEPS = pending_steps
+    for k, infos in enumerate(infos_seq):
+        rows = split_vector_infos(infos, num_envs)
+        deferred.update(VectorStepInfos(rows, vector_infos=infos), dones_seq[k])
+        by_dicts.update(rows, dones_seq[k])
+        if k % read_every == read_every - 1:
+            assert deferred.summary() == by_dicts.summary(), k
+        if k % 5 == 4:
+            assert deferred.end_rollout() == by_dicts.end_rollout(), k
+    assert deferred.summary() == by_dicts.summary()
+    return deferred
+
+
+@pytest.mark.parametrize(("pending_steps", "read_every"), [(512, 1000), (3, 7), (1, 1)])
+def test_tally_counting_many_steps_at_once_equals_the_tally_of_the_per_env_dicts(pending_steps, read_every):
+    """Recorded native infos (filtered pendulum and arm through autoresets, unfiltered), then crafted ones with
+    masks, NaN, shared values and an object array (counted one by one), in one stream."""
+    recorded = []
+    for env_id in (SAFE_PENDULUM, SAFE_ARM, PENDULUM_ID):
+        venv = make_vector_env(env_id, N, max_episode_steps=5)
+        try:
+            recorded += _recorded_vector_infos(venv, 12, seed=len(recorded))
+        finally:
+            venv.close()
+    odd = {"cost": np.array([0.0, 1.0, 0.0, 2.0], dtype=object), "h_min": np.array([1.0, 2.0, 0.1, 3.0])}
+    stream = recorded + _crafted_infos() + [odd] + recorded[:9]
+    dones = [np.arange(N) % 3 == k % 3 for k in range(len(stream))]
+    tally = _deferred_pair(stream, N, dones, pending_steps, read_every)
+    s = tally.summary()
+    assert s["steps"] == N * len(stream) and s["violations"] > 0 and s["interventions"] > 0 and s["episodes"] > 0
+
+
 @pytest.mark.parametrize("env_id", [SAFE_PENDULUM, SAFE_ARM, PENDULUM_ID])
 @pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP])
 def test_tally_from_the_vector_arrays_equals_the_tally_from_the_per_env_dicts(env_id, mode):
