@@ -132,6 +132,20 @@ def _wval(a0, a1, a2, m1, m2, l2, s2, c0):
 
 
 @njit(error_model="numpy")
+def _root_may_be_inside(num, den, lo, hi):
+    """False only if the rounded quotient num / den certainly fails lo < num / den < hi (0 < lo <= hi): a
+    quotient <= 0 (opposite signs, or num = 0), or |num| beyond |den| hi or below |den| lo by more than the
+    rounding of the products (1e-12 relative; the rounded quotient is monotone in the exact one). Lets
+    :func:`worst` skip the division for roots outside the mass range; NaN gives True."""
+    if not lo > 0.0:
+        return True
+    if num == 0.0 or (num > 0.0) != (den > 0.0):
+        return num != num or den != den
+    an, ad = abs(num), abs(den)
+    return not (an > ad * hi * (1.0 + 1e-12) or an < ad * lo * (1.0 - 1e-12))
+
+
+@njit(error_model="numpy")
 def worst(f, u0, u1, s2, box, lv):
     """Exact max over the mass box of L(u, m) and its argmax (best, m1, m2): m1 at an end (L is monotone
     in m1), m2 at an end or at a root of (a2 m1 - a1 s^2) m2^2 - 2 a0 s^2 m2 - a0 m1 = 0 (<= 8 candidates)."""
@@ -157,8 +171,12 @@ def worst(f, u0, u1, s2, box, lv):
             disc = B * B - 4.0 * A * C
             if disc >= 0.0:
                 sq = math.sqrt(disc)
+                den = 2.0 * A
                 for k in range(2):
-                    root = (-B + sq) / (2.0 * A) if k == 0 else (-B - sq) / (2.0 * A)
+                    num = -B + sq if k == 0 else -B - sq
+                    if not _root_may_be_inside(num, den, m2lo, m2hi):
+                        continue  # the quotient below would fail the range test
+                    root = num / den
                     if m2lo < root < m2hi:
                         val = _wval(a0, a1, a2, m1, root, l2, s2, c0)
                         if val > best:
