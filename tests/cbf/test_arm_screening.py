@@ -12,26 +12,17 @@ on random and degenerate polygons (parallel, duplicate and concurrent rows, empt
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pytest
-from test_batch_arm import _single_ticks, _spec
+from test_batch_arm import _quiet, _single_ticks, _spec  # noqa: F401 (_quiet: the autouse fixture)
 
 from safe_energy_gym.cbf import kernels_arm as K
 from safe_energy_gym.cbf.qp2 import project_polygon_rows
 from safe_energy_gym.cbf.sampled_arm import SampledArmBatchFilter
 from safe_energy_gym.envs.vector_kernels import arm_run_batch
-from safe_energy_gym.errors import GuaranteeWarning
 
 CORNERS = [(0.1, 0.1), (10.0, 10.0), (0.1, 10.0), (10.0, 0.1)]
-
-
-@pytest.fixture(autouse=True)
-def _quiet():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", GuaranteeWarning)
-        yield
 
 
 def _rows_of(spec, rows_in):
