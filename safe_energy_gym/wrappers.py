@@ -280,8 +280,10 @@ def _vector_safety_wrappers(env) -> list:
 def _step_masks(info: dict[str, Any], n_envs: int) -> tuple[np.ndarray, np.ndarray]:
     """(envs whose ``info`` entries come from a step, envs that ended this step under SAME_STEP autoreset,
     whose step entries are in ``info["final_info"]``), each (N,) bool, from the ``"_cost"`` masks."""
-    stepped = np.asarray(info.get("_cost", np.zeros(n_envs, dtype=bool)), dtype=bool)
-    ended = np.asarray(info.get("_final_info", np.zeros(n_envs, dtype=bool)), dtype=bool)
+    stepped = info.get("_cost")
+    ended = info.get("_final_info")
+    stepped = np.zeros(n_envs, dtype=bool) if stepped is None else np.asarray(stepped, dtype=bool)
+    ended = np.zeros(n_envs, dtype=bool) if ended is None else np.asarray(ended, dtype=bool)
     return stepped, ended
 
 
@@ -300,9 +302,11 @@ def _put_masked(target: dict[str, Any], values: dict[str, np.ndarray], mask: np.
     all-True ``mask`` they are stored as they are) into ``target`` as Gymnasium vector infos: zeros where
     ``mask`` is False, and a ``"_key"`` mask per key (each its own copy of ``mask``)."""
     if _every(mask):
-        for key, vals in values.items():
+        # one (K, N) copy of the mask, its K rows handed out (separate memory each, like K copies: cheaper)
+        rows = mask[None, :].repeat(len(values), 0)
+        for (key, vals), row in zip(values.items(), rows):
             target[key] = vals
-            target["_" + key] = mask.copy()
+            target["_" + key] = row
         return
     for key, vals in values.items():
         out = np.full(vals.shape, None, dtype=object) if vals.dtype == object else np.zeros_like(vals)
@@ -420,21 +424,24 @@ class VectorEnergyCBFSafetyWrapper(gym.vector.VectorWrapper, gym.utils.RecordCon
             self._solver_row = np.full(N, self.backend, dtype=object)
             self._formulation_row = np.full(N, self.formulation, dtype=object)
             self._rows_of = (self.backend, self.formulation)
-        # every array freshly built here (np.array copies): _put_masked stores them as they are
-        intervened = np.asarray(st.intervened)
-        ticks = np.asarray(st.ticks)
+        # every array fresh: the popped counters are the caller's (BatchFilter.pop_stats starts new ones), so
+        # they are used as they are where their dtype is already the reported one (np.asarray: no copy), and
+        # the rest is computed here; _put_masked stores them as they are
+        intervened = np.asarray(st.intervened, dtype=np.int64)
+        # ticks short of T count as uncertified; a step is certified iff none is (the counters are >= 0)
+        uncertified = np.asarray(st.uncertified + np.maximum(T - np.asarray(st.ticks), 0), dtype=np.int64)
         safety = {
             "intervened": intervened > 0,
-            "intervention_ticks": np.array(intervened, dtype=np.int64),
-            "u_agent": np.array(st.last_ref, dtype=np.float64),
-            "u_applied": np.array(st.last_u, dtype=np.float64),
-            "certified": (np.asarray(st.uncertified) == 0) & (ticks >= T),
-            "uncertified_ticks": np.array(st.uncertified + np.maximum(0, T - ticks), dtype=np.int64),
+            "intervention_ticks": intervened,
+            "u_agent": np.asarray(st.last_ref, dtype=np.float64),
+            "u_applied": np.asarray(st.last_u, dtype=np.float64),
+            "certified": uncertified == 0,
+            "uncertified_ticks": uncertified,
             "solver": self._solver_row.copy(),
-            "fallbacks": np.array(st.fallbacks, dtype=np.int64),
+            "fallbacks": np.asarray(st.fallbacks, dtype=np.int64),
             "formulation": self._formulation_row.copy(),
-            "peak_torque": np.array(st.peak_torque, dtype=np.float64),
-            "peak_command": np.array(st.peak_command, dtype=np.float64),
+            "peak_torque": np.asarray(st.peak_torque, dtype=np.float64),
+            "peak_command": np.asarray(st.peak_command, dtype=np.float64),
         }
         stepped, ended = _step_masks(info, N)
         info = dict(info)
@@ -493,10 +500,11 @@ class VectorEpisodeCostWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstru
         self.episode_violation_ticks[mask] = 0
         self.episode_interventions[mask] = 0
 
-    def _accumulate(self, info: dict[str, Any], mask: np.ndarray) -> None:
+    def _accumulate(self, info: dict[str, Any], mask: np.ndarray, every: bool | None = None) -> None:
+        """Add the step entries of the envs where ``mask`` is True (``every``: ``_every(mask)``, if known)."""
         safety = info.get("safety")
         has_safety = isinstance(safety, dict) and "intervened" in safety
-        if _every(mask):  # every env stepped (the common step): the same sums without the index copies
+        if _every(mask) if every is None else every:  # every env stepped (the common step): no index copies
             # (casting="unsafe": cast into the totals' dtype as the masked assignment below does)
             if "cost" in info:
                 np.add(self.episode_cost, info["cost"], out=self.episode_cost, casting="unsafe")
@@ -528,12 +536,16 @@ class VectorEpisodeCostWrapper(gym.vector.VectorWrapper, gym.utils.RecordConstru
         N = self.num_envs
         stepped, ended = _step_masks(info, N)
         info = dict(info)
-        self._accumulate(info, stepped)
+        every = _every(stepped)
+        self._accumulate(info, stepped, every)
         if _some(ended):
             final = dict(info["final_info"])
             self._accumulate(final, ended)
             _put_masked(final, self._totals(), ended)
             info["final_info"] = final
+        if every:  # (then no env reset: the all-True mask is stepped's)
+            _put_masked(info, self._totals(), stepped)
+            return obs, rewards, terminated, truncated, info
         reset_now = ~stepped  # NEXT_STEP resets and SAME_STEP ends: the info entry is the reset's
         if _some(reset_now):
             self._zero(reset_now)
