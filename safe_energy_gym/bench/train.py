@@ -12,17 +12,20 @@ With ``n_envs=[8, ...]`` (``bench train --n-envs 8``): for each count N and each
 (``gym.make_vec(..., vectorization_mode="vector_entry_point")`` through
 :class:`~safe_energy_gym.agents.vec_env.GymnasiumVecEnv`), SB3 DummyVecEnv of scalar envs} x {sampled filter,
 no filter}. Each chunk is whole rollouts (``quick``: rollouts of 64 steps per env, 2 chunks of one rollout;
-else the recipe's ``n_steps``, 3 chunks of >= 8192 steps). Records, under ``train/<Env>/n<N>/``:
+else the recipe's ``n_steps``, >= 10 chunks of >= 2048 steps, >= 20480 steps per learner). Records, under
+``train/<Env>/n<N>/``:
 ``<vec>/steps_per_s_filtered`` / ``..._unfiltered`` (vec: native, dummy), ``<vec>/violations_filtered`` /
 ``..._unfiltered``, and the ratios ``native_filtered_over_dummy_unfiltered`` (the issue's target: >= 1.0),
 ``native_filtered_over_native_unfiltered``, ``dummy_filtered_over_dummy_unfiltered``,
-``native_over_dummy_filtered`` (and each in process CPU time, ``..._cpu``). A cell whose vector env cannot
-be built (e.g. an id without a native vector env) is left out with a warning.
+``native_over_dummy_filtered`` (each also in process CPU time, ``..._cpu``, and as the median over the chunks
+of the ratio of neighbouring chunks, ``..._p50``, which load that changes during the run hits less). A cell
+whose vector env cannot be built (e.g. an id without a native vector env) is left out with a warning.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import statistics
 import time
 import warnings
 
@@ -51,14 +54,18 @@ def _learner(safety: str, n_envs: int, seed: int, env: str = "pendulum", vec: st
     return cfg, env_, model, tally, callbacks
 
 
-def _time_alternating(learners: dict, chunks: int, chunk: int) -> tuple[dict, dict, dict]:
+def _time_alternating(learners: dict, chunks: int, chunk: int,
+                      per_chunk: dict | None = None) -> tuple[dict, dict, dict]:
     """Warm up each learner (one untimed rollout + update), then ``chunks`` chunks of ``chunk`` steps each,
-    in an order that reverses every chunk; returns (wall s, process CPU s, steps) per learner key."""
+    in an order that reverses every chunk; returns (wall s, process CPU s, steps) per learner key
+    (``per_chunk``: filled with each learner's list of (wall s, steps) per chunk)."""
     for _, _, model, _, callbacks in learners.values():
         model.learn(total_timesteps=1, callback=callbacks, progress_bar=False)
     wall = dict.fromkeys(learners, 0.0)
     cpu = dict.fromkeys(learners, 0.0)
     steps = dict.fromkeys(learners, 0)
+    if per_chunk is not None:
+        per_chunk.update({key: [] for key in learners})
     order = list(learners)
     for c in range(chunks):
         for key in order if c % 2 == 0 else order[::-1]:
@@ -66,9 +73,12 @@ def _time_alternating(learners: dict, chunks: int, chunk: int) -> tuple[dict, di
             start = model.num_timesteps
             t0, c0 = time.perf_counter(), time.process_time()
             model.learn(total_timesteps=chunk, callback=callbacks, reset_num_timesteps=False, progress_bar=False)
-            wall[key] += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            wall[key] += dt
             cpu[key] += time.process_time() - c0
             steps[key] += model.num_timesteps - start
+            if per_chunk is not None:
+                per_chunk[key].append((dt, model.num_timesteps - start))
     for _, env, _, _, _ in learners.values():
         env.close()
     return wall, cpu, steps
@@ -125,7 +135,11 @@ def _run_vec(quick: bool, n: int, name: str, env: str) -> list[dict]:
         raise InvalidParameterError(f"--n-envs: got {n}; expected positive env counts, e.g. 8.")
     n_steps = 64 if quick else get_recipe(env).ppo.n_steps
     rollout = n_steps * n
-    chunks, chunk = (2, rollout) if quick else (3, rollout * max(1, -(-8192 // rollout)))
+    # full: chunks of one rollout (>= 2048 steps) each, >= 20480 steps per learner in all, so the per-chunk
+    # ratios of neighbouring chunks (run next to each other, order flipped every chunk) give a median that
+    # machine load hits less than the totals
+    per = max(1, -(-2048 // rollout))
+    chunks, chunk = (2, rollout) if quick else (max(10, -(-20480 // (rollout * per))), rollout * per)
     learners = {}
     for vec in VECS:
         for label, safety in SAFETIES.items():
@@ -135,7 +149,8 @@ def _run_vec(quick: bool, n: int, name: str, env: str) -> list[dict]:
                 warnings.warn(f"bench train: {name} n_envs={n} {vec} {label} left out: {exc}", stacklevel=2)
     if not learners:
         return []
-    wall, cpu, steps = _time_alternating(learners, chunks, chunk)
+    per_chunk: dict = {}
+    wall, cpu, steps = _time_alternating(learners, chunks, chunk, per_chunk)
     cfg = next(iter(learners.values()))[0]
     p = cfg.ppo
     ctx = (f"{name} position, SB3 PPO MlpPolicy {list(p.net_arch)}, {n} envs, n_steps {p.n_steps}, batch "
@@ -164,4 +179,9 @@ def _run_vec(quick: bool, n: int, name: str, env: str) -> list[dict]:
             recs.append({"name": f"{base}/{rname}", "value": sps[a] / sps[b], "unit": "x", "context": ctx + what})
             recs.append({"name": f"{base}/{rname}_cpu", "value": cps[a] / cps[b], "unit": "x",
                          "context": ctx + what + "; in process CPU time (less sensitive to other load)"})
+            rounds = sorted((sa / ta) / (sb / tb) for (ta, sa), (tb, sb) in zip(per_chunk[a], per_chunk[b]))
+            recs.append({"name": f"{base}/{rname}_p50", "value": statistics.median(rounds), "unit": "x",
+                         "context": ctx + what + f"; median over the {len(rounds)} chunks of the per-chunk ratio "
+                         f"(min {rounds[0]:.3f}, max {rounds[-1]:.3f}): neighbouring chunks, less sensitive to "
+                         "load that changes during the run"})
     return recs

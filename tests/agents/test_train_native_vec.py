@@ -159,6 +159,7 @@ def test_bench_train_n_envs_times_native_and_dummy_and_the_filtered_runs_never_v
         if has_vector_entry_point(safe_id(f"safe_energy_gym/{env}")):
             assert recs[f"{base}/native/violations_filtered"] == 0
             assert recs[f"{base}/native_filtered_over_dummy_unfiltered"] > 0
+            assert recs[f"{base}/native_filtered_over_dummy_unfiltered_p50"] > 0
 
 
 def _native_available_or_skip(env_id: str) -> None:
