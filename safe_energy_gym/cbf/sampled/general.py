@@ -472,6 +472,19 @@ class GeneralSampledFilter(SafetyFilter):
         a floor; every certified torque satisfies rows proven for its own caps."""
         D0, Ds, b0, bs = terms[:4]
         speed = float(np.linalg.norm(dqa))
+        if self.margins == "estimated":  # one compiled call (:func:`.kernels.estimated_solve`)
+            code, u, valid, fail, BA, Ba, Bd, det_min, cols, thr = _k.estimated_solve(
+                ur, speed, D0, Ds, b0, bs, data.C, data.c0, data.a_star, part.lo, part.hi, part.vertices,
+                part.vertex_index, self.grid.nodes, self.grid.M, self.grid.sub_index(part.K), self.U, self.u_norm,
+                self.dt, self.kd)
+            self.margin_failures += fail
+            ent = (cols, np.ones(cols.size), data.c0[cols], thr)
+            if code == _k.FREE:
+                return "free", None, None, ent
+            pos = np.full(len(data) + self.n, -1, dtype=np.int64)
+            pos[cols] = np.arange(cols.size)
+            coeffs = (BA, Ba, Bd, self.grid.sub_index(part.K), det_min, pos)
+            return ("ok" if code == _k.OK else "infeasible"), (u if valid else None), coeffs, ent
         marg = self._margins(qa, dqa, terms, part)
         active, ok = self._active(data, marg, speed)
         if not active[0].size and ok:

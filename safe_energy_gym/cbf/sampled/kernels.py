@@ -32,7 +32,7 @@ POS, VEL = 0, 1
 
 
 # ---------------------------------------------------------------------------------------- linear algebra
-@njit
+@njit(inline="always")
 def lambda_min(A) -> float:
     """Smallest eigenvalue of the symmetric matrix A (n, n) by cyclic Jacobi rotations (to rounding)."""
     n = A.shape[0]
@@ -75,7 +75,7 @@ def lambda_min(A) -> float:
     return m
 
 
-@njit
+@njit(inline="always")
 def _inertia_at(D0, Ds, s, out) -> None:
     """out = D0 + sum_i s_i Ds_i (n, n)."""
     n = D0.shape[0]
@@ -87,7 +87,7 @@ def _inertia_at(D0, Ds, s, out) -> None:
             out[i, j] = D0[i, j] + v
 
 
-@njit
+@njit(inline="always")
 def adjugate_det(D, C, out) -> float:
     """out = adj(D) C (C (n, E), out (n, E)); returns det D. Explicit cofactors for n <= 3, else
     det D x D^-1 C by an LU factorisation with partial pivoting."""
@@ -366,16 +366,22 @@ def bernstein_transform(vals, M, K: int, p: int, absolute: bool) -> np.ndarray:
 def face_coefficients_packed(nodes, M, D0, Ds, b0, bs, C, lo, hi):
     """Bernstein coefficients (B2) on the sub-boxes lo, hi (K, p) for the face normals C (n, E):
     BA (K*G, n, E) of adj(D) c_e, Ba (K*G, E) of c_e^T adj(D) b, Bd (K*G,) of det D, and the smallest
-    det D on the grid (nodes (G, p) in [0, 1]^p, M the Bernstein matrix of :mod:`.bernstein`)."""
+    det D on the grid (nodes (G, p) in [0, 1]^p, M the Bernstein matrix of :mod:`.bernstein`).
+
+    The transform is linear and c_e does not depend on s, so it is applied once to the n^2 + n + 1
+    polynomials adj(D), adj(D)^T b and det D (whatever the number of faces), then BA_r = B[adj(D)]_r C and
+    Ba_r = C^T B[adj(D)^T b]_r."""
     K, p = lo.shape
     n, E = C.shape
     G = nodes.shape[0]
     R = K * G
-    T = n * E + E + 1
+    nn = n * n
+    T = nn + n + 1
     vals = np.empty((R, T))
     s = np.empty(p)
     D = np.empty((n, n))
-    A = np.empty((n, E))
+    A = np.empty((n, n))
+    eye = np.eye(n)
     b = np.empty(n)
     det_min = math.inf
     for k in range(K):
@@ -388,17 +394,17 @@ def face_coefficients_packed(nodes, M, D0, Ds, b0, bs, C, lo, hi):
                 for j in range(p):
                     v += s[j] * bs[j, i]
                 b[i] = b0[i] + v
-            det = adjugate_det(D, C, A)
+            det = adjugate_det(D, eye, A)
             det_min = min(det_min, det)
             r = k * G + g
             for i in range(n):
-                for e in range(E):
-                    vals[r, i * E + e] = A[i, e]
-            for e in range(E):
+                for j in range(n):
+                    vals[r, i * n + j] = A[i, j]
+            for j in range(n):
                 v = 0.0
                 for i in range(n):
-                    v += A[i, e] * b[i]
-                vals[r, n * E + e] = v
+                    v += A[i, j] * b[i]
+                vals[r, nn + j] = v
             vals[r, T - 1] = det
     W = bernstein_transform(vals, M, K, p, False)
     BA = np.empty((R, n, E))
@@ -407,9 +413,15 @@ def face_coefficients_packed(nodes, M, D0, Ds, b0, bs, C, lo, hi):
     for r in range(R):
         for i in range(n):
             for e in range(E):
-                BA[r, i, e] = W[r, i * E + e]
+                v = 0.0
+                for j in range(n):
+                    v += W[r, i * n + j] * C[j, e]
+                BA[r, i, e] = v
         for e in range(E):
-            Ba[r, e] = W[r, n * E + e]
+            v = 0.0
+            for j in range(n):
+                v += C[j, e] * W[r, nn + j]
+            Ba[r, e] = v
         Bd[r] = W[r, T - 1]
     return BA, Ba, Bd, det_min
 
@@ -815,3 +827,50 @@ def fallback_torque(u_clip, u_last, D0, Ds, S, Cf, U, BA, Ba, Bd, sub, pos, sg, 
                 best_v = v
                 best = br[r].copy()
     return best
+
+
+# ---------------------------------------------------------------------------------------- one tick
+FREE, OK, INFEASIBLE = 0, 1, 2
+
+
+@njit
+def estimated_solve(ur, speed: float, D0, Ds, b0, bs, C, c0, a_star, lo, hi, vertices, vertex_index, nodes, M,
+                    sub, U, u_norm: float, dt: float, kd: float):
+    """GeneralSampledFilter._solve with ``margins="estimated"`` on one partition of the scale box, in one
+    call: :func:`vertex_mu0`, :func:`estimated_margins`, :func:`estimated_thresholds`, the coefficients of
+    the faces that may bind (:func:`face_coefficients_packed`) and :func:`project_rows`.
+
+    Returns (status FREE / OK / INFEASIBLE, u (n,), u_valid, margin_failure (0 / 1), BA, Ba, Bd, det_min,
+    cols (E,) (the faces that may bind), thr (E, K))."""
+    mu0 = vertex_mu0(D0, Ds, vertices, vertex_index)
+    ok, abar, gbias = estimated_margins(b0, bs, lo, hi, mu0, u_norm, 1.25)
+    thr_all, act = estimated_thresholds(C, c0, a_star, ok, abar, gbias, speed, dt, kd)
+    all_ok = True
+    for b in range(ok.shape[0]):
+        if not ok[b]:
+            all_ok = False
+    cols = np.flatnonzero(act)
+    E = cols.shape[0]
+    n = U.shape[0]
+    K = lo.shape[0]
+    thr = np.empty((E, K))
+    c0e = np.empty(E)
+    Cc = np.empty((n, E))
+    for e in range(E):
+        thr[e] = thr_all[cols[e]]
+        c0e[e] = c0[cols[e]]
+        for i in range(n):
+            Cc[i, e] = C[cols[e], i]
+    u = ur.copy()
+    if E == 0 and all_ok:
+        return FREE, u, False, 0, np.empty((0, n, 0)), np.empty((0, 0)), np.empty(0), math.inf, cols, thr
+    BA, Ba, Bd, det_min = face_coefficients_packed(nodes, M, D0, Ds, b0, bs, Cc, lo, hi)
+    if det_min <= 0.0:
+        return INFEASIBLE, u, False, 1, BA, Ba, Bd, det_min, cols, thr
+    valid = False
+    if all_ok:
+        status, u = project_rows(ur, BA, Ba, Bd, sub, np.arange(E), np.ones(E), c0e, thr, U)
+        if status == 1:
+            return OK, u, True, 0, BA, Ba, Bd, det_min, cols, thr
+        valid = status >= 0
+    return INFEASIBLE, u, valid, (0 if all_ok else 1), BA, Ba, Bd, det_min, cols, thr
