@@ -17,6 +17,14 @@ Data layout (all float64, SI units):
 - scratch ``work`` (1-D, :func:`make_work`): ``act`` (5, 7) (the active functionals: 6 mass-free pieces
   and the bound A*), ``poly`` (2, 64, 2) (clipping buffers), ``rows`` (4 + 5 (max_exchange + 1), 3)
   (torque box + cuts); :func:`work_views` unpacks it. Few arrays per call: the dispatch costs per array.
+
+Speed without changing a decision: the helpers of the tick are compiled with ``inline="always"`` (numba
+inlines them into their callers at the IR level: the same floating-point operations in the same order,
+without the ~50-100 ns a call between compiled functions that passes arrays costs here, measured); rows
+that the screening bound (:func:`screened_out`) shows to hold skip their exact worst case; the projection
+(:func:`.qp2.project_polygon_rows`) keeps its candidate order. Outputs are bit-identical to the kernel
+without these (tests/cbf/test_arm_screening.py). The identification and the projection stay separate
+calls (rarer; inlining them too would lengthen the first compile by ~40 %).
 """
 
 from __future__ import annotations
@@ -75,7 +83,7 @@ def make_work(max_exchange: int) -> np.ndarray:
     return np.zeros(W_ROWS + 3 * (4 + N_ACT * (max_exchange + 1)))
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def work_views(cfg, work):
     """(faces (4, 3), act (5, 7), poly (2, 64, 2), rows (R, 3)): views of cfg and the scratch."""
     n_rows = 4 + N_ACT * (int(cfg[C_MAXEX]) + 1)
@@ -93,7 +101,7 @@ def reset_state(cfg, st) -> None:
 
 
 # ---------------------------------------------------------------- joint-space functionals (A2)
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def tick_terms(lv, g, q1, q2, w1, w2):
     """Per-tick constants of (A2): 1 - cos q1, sin^2 q1, H, E2-hat b2, J (row-major), J_dot qdot, p, p_dot."""
     c, s = math.cos(q1), math.sin(q1)
@@ -113,25 +121,25 @@ def tick_terms(lv, g, q1, q2, w1, w2):
     return oc, s * s, H0, H1, E0, E1, J00, J01, J10, J11, jd0, jd1, p0, p1, pd0, pd1
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def functional(cx, cy, c0, oc, H0, H1, E0, E1):
     """Mass-free pieces of L = c^T qddot + c0 (A2): (cx, e20, e21, beta, gamma, c0)."""
     return cx, 2.0 * oc * cx + oc * cy, oc * cx + cy, cx * H0 + cy * H1, cx * E0 + cy * E1, c0
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def row_at(f, m1, m2, s2, lv):
     """(kx, ky, k0) with L = kx u0 + ky u1 + k0 at masses (m1, m2); f: the 6 pieces."""
     den = lv * lv * (m1 + s2 * m2)
     return (f[0] * m1 + f[1] * m2) / (m2 * den), f[2] / den, (-f[3] * m1 - f[4] * m2) / den + f[5]
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _wval(a0, a1, a2, m1, m2, l2, s2, c0):
     return (a0 + a1 * m2 + a2 * m2 * m2) / (l2 * m2 * (m1 + s2 * m2)) + c0
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _root_may_be_inside(num, den, lo, hi):
     """False only if the rounded quotient num / den certainly fails lo < num / den < hi (0 < lo <= hi): a
     quotient <= 0 (opposite signs, or num = 0), or |num| beyond |den| hi or below |den| lo by more than the
@@ -145,7 +153,7 @@ def _root_may_be_inside(num, den, lo, hi):
     return not (an > ad * hi * (1.0 + 1e-12) or an < ad * lo * (1.0 - 1e-12))
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def worst(f, u0, u1, s2, box, lv):
     """Exact max over the mass box of L(u, m) and its argmax (best, m1, m2): m1 at an end (L is monotone
     in m1), m2 at an end or at a root of (a2 m1 - a1 s^2) m2^2 - 2 a0 s^2 m2 - a0 m1 = 0 (<= 8 candidates)."""
@@ -190,7 +198,7 @@ def worst(f, u0, u1, s2, box, lv):
     return best, am1, am2
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def scale_terms(f, s2, box, lv):
     """(s0, s1, s2'): |L(u, m)| <= s0 + s1 |u0| + s2' |u1| for every m in the mass box (A2), m/s^2 and
     m/s^2 per N m: a cheap bound for screening and for the within-tick drift margin."""
@@ -207,7 +215,7 @@ def scale_terms(f, s2, box, lv):
         abs(e21) / den / l2
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def drift_margin(a, u0, u1):
     """The within-tick drift margin at torque u (m/s^2) of the active row a: S(u) (ka + kb S(u)) with
     S(u) = s0 + s1 |u0| + s2 |u1| >= |L(u, m)| (:func:`limits` documents ka, kb); convex in u."""
@@ -215,7 +223,7 @@ def drift_margin(a, u0, u1):
     return S * (a[10] + a[11] * S)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def screen_ranges(s2, box):
     """Ranges over the mass box of the four mass factors of (A2): with D_m = m1 + s^2 m2,
     L(u, m) = (al1 f1 + al2 f2 - beta f3 - gamma f4) / l^2 + c0, f1 = m1 / (m2 D_m), f2 = 1 / D_m,
@@ -228,20 +236,20 @@ def screen_ranges(s2, box):
             m2lo / d_hl, m2hi / d_lh)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _hi(c, lo, hi):
     """max of c * f over f in [lo, hi] (lo, hi >= 0)."""
     return c * hi if c > 0.0 else c * lo
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def screen_const(a, fr, inv_l2):
     """The torque-free part of :func:`screen_bound` for row a: max over the box of (-beta f3 - gamma f4) / l^2
     + c0."""
     return (_hi(-a[3], fr[4], fr[5]) + _hi(-a[4], fr[6], fr[7])) * inv_l2 + a[5]
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def screen_bound(a, u0, u1, fr, inv_l2):
     """An upper bound on max over the mass box of L(u, m) (m/s^2): each term of (A2) bounded by itself over
     the ranges ``fr`` of :func:`screen_ranges` (the sum of the maxima bounds the maximum of the sum), so
@@ -252,7 +260,7 @@ def screen_bound(a, u0, u1, fr, inv_l2):
     return (_hi(al1, fr[0], fr[1]) + _hi(al2, fr[2], fr[3])) * inv_l2 + a[A_SCREEN]
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def screened_out(a, u0, u1, fr, inv_l2, level, mag):
     """True if the exact left side of row a at u (:func:`tick_lhs`: worst case + drift margin) is certainly
     below ``level`` (mag: the size of the numbers ``level`` was computed from): the screening bound plus the
@@ -264,7 +272,7 @@ def screened_out(a, u0, u1, fr, inv_l2, level, mag):
     return ub <= level - 1e-9 * (1.0 + abs(level) + abs(ub) + S + mag)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def tick_lhs(a, u0, u1, s2, box, lv):
     """The left side of the tick constraint of row a at torque u: (exact max over the mass box of
     L(u, m) + the drift margin at u, the argmax m1, m2)."""
@@ -272,7 +280,7 @@ def tick_lhs(a, u0, u1, s2, box, lv):
     return val + drift_margin(a, u0, u1), m1, m2
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def cut_row(a, x0, x1, m1, m2, s2, lv, backoff):
     """A cutting plane (kx, ky, b), kx u0 + ky u1 <= b, for row a at the current point x: L at the
     argmax masses (m1, m2) (exact, linear in u) plus the linearization of the convex drift margin at
@@ -288,7 +296,7 @@ def cut_row(a, x0, x1, m1, m2, s2, lv, backoff):
     return kx + de * g0, ky + de * g1, b
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def limits(cfg, faces, box, q1, q2, w1, w2, act):
     """Fill ``act`` with the tick's binding functionals and bounds; returns (count, s^2, inside), inside:
     the tick starts in the invariant set (h_s >= 0 for every face (S1), and x_e_dot <= v_d - eps_v for the
@@ -408,7 +416,7 @@ def _clip_box(box, strips, poly):
     return True
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _pmax(a, b):
     """Python's max(a, b) (a unless b > a), NaN handling included."""
     return b if b > a else a
@@ -462,19 +470,19 @@ def identify(cfg, st, q1, q2, w1, w2, strips, poly) -> None:
 
 
 # ---------------------------------------------------------------- the tick
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _clip(x, U):
     """min(max(x, -U), U) with Python's semantics (NaN stays NaN)."""
     x = -U if -U > x else x
     return U if U < x else x
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _brake(w, U):
     return -U if w > 0.0 else (U if w < 0.0 else 0.0)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _violation(act, n, u0, u1, s2, box, lv, fr, inv_l2, stop, cached, screen):
     """max over the active functionals of (exact worst case over the box - bound); -inf if none. Rows whose
     screening bound shows they cannot raise the running max are not evaluated, and the scan ends once the
@@ -492,7 +500,7 @@ def _violation(act, n, u0, u1, s2, box, lv, fr, inv_l2, stop, cached, screen):
     return v
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def solve_tick(cfg, st, act, n_act, s2, inside, rows, ur0, ur1, w1, w2):
     """(u0, u1, certified, broke) for one tick: cutting planes on the semi-infinite QP (every row is the
     exact constraint at one mass of the box: the projection onto the rows found so far is a relaxation;
@@ -566,7 +574,7 @@ def solve_tick(cfg, st, act, n_act, s2, inside, rows, ur0, ur1, w1, w2):
     return bx, by, inside and bv <= 0.0, False
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def applied_torque(u0, u1, w1, w2, U0, U1):
     """The torque :meth:`SafetyFilter._record` applies for a returned (u0, u1): the joint brake if a
     component is NaN, else each clipped to the actuator box. Returns (a0, a1, nan_seen, clipped)."""
@@ -577,7 +585,7 @@ def applied_torque(u0, u1, w1, w2, U0, U1):
     return a0, a1, False, (a0 != u0 or a1 != u1)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def begin_tick(cfg, st, q1, q2, w1, w2, strips, poly) -> None:
     """The identification of the last tick, on schedule: every tick while a mass is known to worse than
     5 %, then every 8th tick (any subset of ticks keeps the set rigorous; this only trades learning
@@ -589,7 +597,7 @@ def begin_tick(cfg, st, q1, q2, w1, w2, strips, poly) -> None:
             identify(cfg, st, q1, q2, w1, w2, strips, poly)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def end_tick(cfg, st, q1, q2, w1, w2, u0, u1) -> None:
     """Store this tick for the next identification, with the torque :meth:`SafetyFilter._record`
     applies for the returned (u0, u1)."""

@@ -18,7 +18,7 @@ import numpy as np
 from ._jit import njit
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _feasible(x: float, y: float, rows, m: int, tol: float, first: int):
     """(every row i < m holds at (x, y) within tol, a row that fails or ``first``). Row ``first`` (the last
     failing row, a likely witness) is tested before the others: the answer is the same in any order."""
@@ -30,7 +30,7 @@ def _feasible(x: float, y: float, rows, m: int, tol: float, first: int):
     return True, first
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", inline="always")
 def _worst_violation(x: float, y: float, rows, m: int, stop: float) -> float:
     """max(0, max_i rows[i] . (x, y, -1)); the scan ends as soon as the running max reaches ``stop`` (the
     caller only asks whether the result is < stop, which the early end cannot change)."""
