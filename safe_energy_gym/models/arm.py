@@ -28,64 +28,67 @@ import numpy as np
 from .._validate import check_nonnegative, check_positive
 from ..cbf._jit import njit
 from .interval import iv_add, iv_add_f, iv_cos, iv_mul, iv_mul_f, iv_rsub_f, iv_sin, iv_sq, iv_sub, iv_sub_f
-from .kernels import KIND_ARM, CompiledTerms, ModelKernels
+from .kernels import KIND_ARM, CompiledTerms, ModelKernels, enclosure_views, term_offsets, term_views
 
 # ---- compiled terms (P = (l, g), :mod:`.kernels` for the layouts) ----
 
 
 @njit
-def arm_inertia(P, q):
-    """(D0 (2, 2), Ds (2, 2, 2)) = (0, [A1, A2]) of the module docstring, m^2 (per kg)."""
+def _fill_inertia(P, q, buf, oD0, oDs):
+    """D0 = 0, Ds = [A1, A2] of the module docstring, m^2 (per kg), into the flat buffer at the offsets
+    (:func:`.kernels.term_offsets`; Ds[k, j, i] at oDs + 4 k + 2 j + i)."""
     l2 = P[0] * P[0]
     c = math.cos(q[0])
-    Ds = np.zeros((2, 2, 2))
-    Ds[0, 1, 1] = l2
-    Ds[1, 0, 0] = l2
-    Ds[1, 0, 1] = Ds[1, 1, 0] = l2 * (c - 1.0)
-    Ds[1, 1, 1] = l2 * (2.0 - 2.0 * c)
-    return np.zeros((2, 2)), Ds
+    for i in range(4):
+        buf[oDs + i] = buf[oD0 + i] = 0.0
+    buf[oDs + 3] = l2
+    buf[oDs + 4] = l2
+    buf[oDs + 5] = buf[oDs + 6] = l2 * (c - 1.0)
+    buf[oDs + 7] = l2 * (2.0 - 2.0 * c)
 
 
 @njit
-def arm_bias(P, q, dq):
-    """(b0 (2,), bs (2, 2)) = (0, [b1, b2]): C qdot + G per kg (module docstring), N m per kg."""
+def _fill_bias(P, q, dq, buf, ob0, obs):
+    """b0 = 0, bs = [b1, b2]: C qdot + G per kg (module docstring), N m per kg (bs[k, j] at obs + 2 k + j)."""
     lv, g = P[0], P[1]
     q1, q2, w1, w2 = q[0], q[1], dq[0], dq[1]
     s, sa, s2 = math.sin(q1), math.sin(q1 - q2), math.sin(q2)
-    bs = np.empty((2, 2))
-    bs[0, 0] = 0.0
-    bs[0, 1] = -g * lv * s2
-    bs[1, 0] = lv * lv * s * (-w2 * w2) + g * lv * sa
-    bs[1, 1] = lv * lv * s * (-w1 * w1 + 2.0 * w1 * w2) + g * lv * (-s2 - sa)
-    return np.zeros(2), bs
+    buf[ob0] = buf[ob0 + 1] = 0.0
+    buf[obs] = 0.0
+    buf[obs + 1] = -g * lv * s2
+    buf[obs + 2] = lv * lv * s * (-w2 * w2) + g * lv * sa
+    buf[obs + 3] = lv * lv * s * (-w1 * w1 + 2.0 * w1 * w2) + g * lv * (-s2 - sa)
 
 
 @njit
-def arm_task(P, q, dq):
-    """(p (2,), J (2, 2), jd (2,)): (x_e, y_e) of (66), J of (68) and J_dot qdot, m, m/rad, m/s^2."""
-    lv = P[0]
-    q2, w2 = q[1], dq[1]
+def _fill_task(P, q, dq, buf, op, oJ, ojd):
+    """(x_e, y_e) of (66), J of (68) (J[r, j] at oJ + 2 r + j) and J_dot qdot, m, m/rad, m/s^2."""
+    lv, q2, w2 = P[0], q[1], dq[1]
     a, wa = q[0] - q2, dq[0] - w2
     ca, sa, c2, s2 = math.cos(a), math.sin(a), math.cos(q2), math.sin(q2)
-    p = np.empty(2)
-    p[0] = lv * s2 + lv * sa
-    p[1] = lv * c2 - lv * ca
-    J = np.empty((2, 2))
-    J[0, 0], J[0, 1] = lv * ca, lv * (c2 - ca)
-    J[1, 0], J[1, 1] = lv * sa, lv * (-s2 - sa)
-    jd = np.empty(2)
-    jd[0] = lv * (-s2 * w2 * w2 - sa * wa * wa)
-    jd[1] = lv * (-c2 * w2 * w2 + ca * wa * wa)
-    return p, J, jd
+    buf[op] = lv * s2 + lv * sa
+    buf[op + 1] = lv * c2 - lv * ca
+    buf[oJ], buf[oJ + 1] = lv * ca, lv * (c2 - ca)
+    buf[oJ + 2], buf[oJ + 3] = lv * sa, lv * (-s2 - sa)
+    buf[ojd] = lv * (-s2 * w2 * w2 - sa * wa * wa)
+    buf[ojd + 1] = lv * (-c2 * w2 * w2 + ca * wa * wa)
+
+
+@njit
+def arm_tick_terms_into(P, q, dq, out):
+    """The seven terms at (q, dq) into the flat buffer ``out`` (:func:`.kernels.term_size` (2, 2, 2) = 26)."""
+    o1, o2, o3, o4, o5, o6 = term_offsets(2, 2, 2)
+    _fill_inertia(P, q, out, 0, o1)
+    _fill_bias(P, q, dq, out, o2, o3)
+    _fill_task(P, q, dq, out, o4, o5, o6)
 
 
 @njit
 def arm_tick_terms(P, q, dq):
     """(D0, Ds, b0, bs, p, J, jd) at (q, dq) (:mod:`.kernels`)."""
-    D0, Ds = arm_inertia(P, q)
-    b0, bs = arm_bias(P, q, dq)
-    p, J, jd = arm_task(P, q, dq)
-    return D0, Ds, b0, bs, p, J, jd
+    out = np.empty(26)
+    arm_tick_terms_into(P, q, dq, out)
+    return term_views(out, 2, 2, 2)
 
 
 @njit
@@ -94,14 +97,16 @@ def arm_potential(P, q):
     lv, g = P[0], P[1]
     Vs = np.empty(2)
     Vs[0] = g * lv * math.cos(q[1])
-    Vs[1] = g * (lv * math.cos(q[1]) - lv * math.cos(q[0] - q[1]))
+    tip = np.empty(8)
+    _fill_task(P, q, q, tip, 0, 2, 6)
+    Vs[1] = g * tip[1]
     return 0.0, Vs
 
 
 @njit
 def arm_energies(P, q, dq):
     """(e0, es (2,)) = (0, [qdot^T A_i qdot / 2 + V_i]), J per kg (eq. (3) plus V)."""
-    _, Ds = arm_inertia(P, q)
+    Ds = arm_tick_terms(P, q, dq)[1]
     V0, es = arm_potential(P, q)
     for i in range(2):
         es[i] += 0.5 * (dq[0] * (Ds[i, 0, 0] * dq[0] + Ds[i, 0, 1] * dq[1]) + dq[1] * (Ds[i, 1, 0] * dq[0] + Ds[i, 1, 1] * dq[1]))
@@ -109,8 +114,12 @@ def arm_energies(P, q, dq):
 
 
 @njit
-def arm_enclose(P, q_lo, q_hi, dq_lo, dq_hi):
-    """Enclosures over the state box (:mod:`.kernels`): interval evaluation of (66), (68) and the basis."""
+def arm_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi):
+    """Enclosures over the state box into the flat buffers lo, hi (:mod:`.kernels`): interval evaluation of
+    (66), (68) and the basis above, in the same order of operations."""
+    lo[:] = 0.0
+    hi[:] = 0.0
+    oD, _, ob, op, oJ, oj = term_offsets(2, 2, 2)
     lv, g = P[0], P[1]
     l2 = lv * lv
     q1l, q1h, q2l, q2h = q_lo[0], q_hi[0], q_lo[1], q_hi[1]
@@ -125,51 +134,53 @@ def arm_enclose(P, q_lo, q_hi, dq_lo, dq_hi):
     w2sl, w2sh = iv_sq(dq_lo[1], dq_hi[1])
     wasl, wash = iv_sq(wal, wah)
     glv = g * lv
-    Dl, Dh = np.zeros((2, 2, 2)), np.zeros((2, 2, 2))
-    Dl[0, 1, 1] = Dh[0, 1, 1] = l2
-    Dl[1, 0, 0] = Dh[1, 0, 0] = l2
+    lo[oD + 3] = hi[oD + 3] = l2  # Ds[0, 1, 1]
+    lo[oD + 4] = hi[oD + 4] = l2  # Ds[1, 0, 0]
     x, y = iv_sub_f(cl, ch, 1.0)
-    Dl[1, 0, 1], Dh[1, 0, 1] = iv_mul_f(x, y, l2)
-    Dl[1, 1, 0], Dh[1, 1, 0] = Dl[1, 0, 1], Dh[1, 0, 1]
+    lo[oD + 5], hi[oD + 5] = iv_mul_f(x, y, l2)  # Ds[1, 0, 1] = Ds[1, 1, 0]
+    lo[oD + 6], hi[oD + 6] = lo[oD + 5], hi[oD + 5]
     x, y = iv_mul_f(cl, ch, 2.0)
     x, y = iv_rsub_f(2.0, x, y)
-    Dl[1, 1, 1], Dh[1, 1, 1] = iv_mul_f(x, y, l2)
-    bl, bh = np.zeros((2, 2)), np.zeros((2, 2))
-    bl[0, 1], bh[0, 1] = iv_mul_f(s2l, s2h, -g * lv)
+    lo[oD + 7], hi[oD + 7] = iv_mul_f(x, y, l2)  # Ds[1, 1, 1]
+    lo[ob + 1], hi[ob + 1] = iv_mul_f(s2l, s2h, -g * lv)  # bs[0, 1]
     x, y = iv_mul_f(sl, sh, -l2)
     x, y = iv_mul(x, y, w2sl, w2sh)
     u, v = iv_mul_f(sal, sah, glv)
-    bl[1, 0], bh[1, 0] = iv_add(x, y, u, v)
+    lo[ob + 2], hi[ob + 2] = iv_add(x, y, u, v)  # bs[1, 0]
     x, y = iv_mul_f(sl, sh, l2)
     u, v = iv_sub(w2sl, w2sh, wasl, wash)
     x, y = iv_mul(x, y, u, v)
     u, v = iv_sub(-s2h, -s2l, sal, sah)
     u, v = iv_mul_f(u, v, glv)
-    bl[1, 1], bh[1, 1] = iv_add(x, y, u, v)
-    pl, ph = np.empty(2), np.empty(2)
+    lo[ob + 3], hi[ob + 3] = iv_add(x, y, u, v)  # bs[1, 1]
     x, y = iv_add(s2l, s2h, sal, sah)
-    pl[0], ph[0] = iv_mul_f(x, y, lv)
+    lo[op], hi[op] = iv_mul_f(x, y, lv)
     x, y = iv_sub(c2l, c2h, cal, cah)
-    pl[1], ph[1] = iv_mul_f(x, y, lv)
-    Jl, Jh = np.empty((2, 2)), np.empty((2, 2))
-    Jl[0, 0], Jh[0, 0] = iv_mul_f(cal, cah, lv)
-    Jl[0, 1], Jh[0, 1] = pl[1], ph[1]  # (c2 - ca) l, the same interval as y_e
-    Jl[1, 0], Jh[1, 0] = iv_mul_f(sal, sah, lv)
+    lo[op + 1], hi[op + 1] = iv_mul_f(x, y, lv)
+    lo[oJ], hi[oJ] = iv_mul_f(cal, cah, lv)
+    lo[oJ + 1], hi[oJ + 1] = lo[op + 1], hi[op + 1]  # (c2 - ca) l, the same interval as y_e
+    lo[oJ + 2], hi[oJ + 2] = iv_mul_f(sal, sah, lv)
     x, y = iv_sub(-s2h, -s2l, sal, sah)
-    Jl[1, 1], Jh[1, 1] = iv_mul_f(x, y, lv)
-    jl, jh = np.empty(2), np.empty(2)
+    lo[oJ + 3], hi[oJ + 3] = iv_mul_f(x, y, lv)
     x, y = iv_mul(-s2h, -s2l, w2sl, w2sh)
     u, v = iv_mul(sal, sah, wasl, wash)
     x, y = iv_sub(x, y, u, v)
-    jl[0], jh[0] = iv_mul_f(x, y, lv)
+    lo[oj], hi[oj] = iv_mul_f(x, y, lv)
     x, y = iv_mul(-c2h, -c2l, w2sl, w2sh)
     u, v = iv_mul(cal, cah, wasl, wash)
     x, y = iv_add(x, y, u, v)
-    jl[1], jh[1] = iv_mul_f(x, y, lv)
-    return (np.zeros((2, 2)), np.zeros((2, 2)), Dl, Dh, np.zeros(2), np.zeros(2), bl, bh, pl, ph, Jl, Jh, jl, jh)
+    lo[oj + 1], hi[oj + 1] = iv_mul_f(x, y, lv)
 
 
-ARM_KERNELS = ModelKernels(arm_tick_terms, arm_inertia, arm_bias, arm_task, arm_potential, arm_energies, arm_enclose)
+@njit
+def arm_enclose(P, q_lo, q_hi, dq_lo, dq_hi):
+    """The 14 enclosure arrays (:mod:`.kernels`)."""
+    lo, hi = np.empty(26), np.empty(26)
+    arm_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
+    return enclosure_views(lo, hi, 2, 2, 2)
+
+
+ARM_KERNELS = ModelKernels(arm_tick_terms, arm_tick_terms_into, arm_potential, arm_energies, arm_enclose, arm_enclose_into)
 
 
 @dataclass(frozen=True)
@@ -185,6 +196,7 @@ class TwoLinkArm(CompiledTerms):
     psd_basis = True  # A1 = l^2 e2 e2^T, A2 = J^T J
     kernels = ARM_KERNELS  # compiled terms (:mod:`.kernels`); kernel_params = (l, g)
     kernel_kind = KIND_ARM
+    kernel_task_dim = 2
 
     def __post_init__(self) -> None:
         check_positive(self.length, "TwoLinkArm.length")

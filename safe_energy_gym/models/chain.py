@@ -31,11 +31,14 @@ import numpy as np
 from ..cbf._jit import njit
 from ..errors import InvalidParameterError
 from .interval import iv_add, iv_add_f, iv_cos, iv_mul, iv_mul_f, iv_sin, iv_sq, iv_sub
-from .kernels import KIND_CHAIN, CompiledTerms, ModelKernels
+from .kernels import KIND_CHAIN, CompiledTerms, ModelKernels, enclosure_views, term_offsets, term_size, term_views
 
 # ---- compiled terms (:mod:`.kernels` for the layouts) ----
 # P = (g, lengths l (n), mass-point distances a (n), inertias about the mass point per kg I (n),
-#      armature (n), damping (n)): size 1 + 5 n.
+#      armature (n), damping (n)): size 1 + 5 n, so l_i = P[1 + i], a_k = P[1 + n + k], I_k = P[1 + 2 n + k],
+#      armature_j = P[1 + 3 n + j], damping_j = P[1 + 4 n + j]. The kernels index P, the flat output buffers
+#      (at :func:`.kernels.term_offsets`) and their scratch directly: in compiled code every array view costs
+#      an atomic reference count. T (3, n) rows: cos phi_k, sin phi_k, omega_k^2.
 
 
 @njit
@@ -45,141 +48,120 @@ def _n_of(P):
 
 @njit
 def _trig(P, q, dq):
-    """cos / sin of the absolute angles phi_k = q_0 + ... + q_k and omega_k^2 (omega_k = phi_k_dot), each (n,)."""
+    """T (3, n): cos / sin of the absolute angles phi_k = q_0 + ... + q_k and omega_k^2 (omega_k = phi_k_dot)."""
     n = _n_of(P)
-    c, s, om2 = np.empty(n), np.empty(n), np.empty(n)
+    T = np.empty((3, n))
     phi, om = 0.0, 0.0
     for k in range(n):
         phi = q[k] + phi if k else q[0]
         om = dq[k] + om if k else dq[0]
-        c[k], s[k], om2[k] = math.cos(phi), math.sin(phi), om * om
-    return c, s, om2
+        T[0, k], T[1, k], T[2, k] = math.cos(phi), math.sin(phi), om * om
+    return T
 
 
 @njit
-def _columns(P, c, s, k, cx, cy):
-    """Columns j <= k of J_k = dr_k/dq (r_k link k's mass point) into cx, cy: a_k (-s_k, c_k) + sum_{j<=i<k}
-    l_i (-s_i, c_i)."""
-    L, a = P[1:], P[1 + _n_of(P):]
-    tx, ty = -a[k] * s[k], a[k] * c[k]
+def _columns(P, T, k, ak, out, ox, oy):
+    """Columns j <= k of dr/dq for the point r at distance ak along link k (its mass point, or the tip with
+    ak = l_k): ak (-s_k, c_k) + sum_{j<=i<k} l_i (-s_i, c_i); x into out[ox + j], y into out[oy + j]."""
+    tx, ty = -ak * T[1, k], ak * T[0, k]
     for j in range(k, -1, -1):
-        cx[j], cy[j] = tx, ty
+        out[ox + j], out[oy + j] = tx, ty
         if j:
-            tx = tx - L[j - 1] * s[j - 1]
-            ty = ty + L[j - 1] * c[j - 1]
+            tx = tx - P[j] * T[1, j - 1]
+            ty = ty + P[j] * T[0, j - 1]
 
 
 @njit
-def _fill_links(P, c, s, om2, Ds, bs, want_D, want_b):
-    """D_k = J_k^T J_k + I_k w_k w_k^T into Ds (n, n, n), b_k = J_k^T (J_k_dot qd + g e_y) into bs (n, n)."""
+def _fill_links(P, T, buf, oDs, obs, want_D, want_b):
+    """D_k = J_k^T J_k + I_k w_k w_k^T into buf[oDs + (k n + j) n + i], b_k = J_k^T (J_k_dot qd + g e_y) into
+    buf[obs + k n + j] (J_k: the Jacobian of link k's mass point)."""
     n = _n_of(P)
-    g, L, a, I = P[0], P[1:], P[1 + n:], P[1 + 2 * n:]
-    cx, cy = np.empty(n), np.empty(n)
+    g = P[0]
+    cols = np.empty(2 * n)
     for k in range(n):
-        _columns(P, c, s, k, cx, cy)
+        ak = P[1 + n + k]
+        _columns(P, T, k, ak, cols, 0, n)
         if want_D:
+            Ik = P[1 + 2 * n + k]
             for j in range(n):
                 for m in range(n):
-                    Ds[k, j, m] = cx[j] * cx[m] + cy[j] * cy[m] + I[k] if (j <= k and m <= k) else 0.0
+                    v = cols[j] * cols[m] + cols[n + j] * cols[n + m] + Ik if (j <= k and m <= k) else 0.0
+                    buf[oDs + (k * n + j) * n + m] = v
         if want_b:
-            ax = -a[k] * c[k] * om2[k]
-            ay = -a[k] * s[k] * om2[k] + g
+            ax = -ak * T[0, k] * T[2, k]
+            ay = -ak * T[1, k] * T[2, k] + g
             for i in range(k):
-                ax = ax - L[i] * c[i] * om2[i]
-                ay = ay - L[i] * s[i] * om2[i]
+                ax = ax - P[1 + i] * T[0, i] * T[2, i]
+                ay = ay - P[1 + i] * T[1, i] * T[2, i]
             for j in range(n):
-                bs[k, j] = cx[j] * ax + cy[j] * ay if j <= k else 0.0
+                buf[obs + k * n + j] = cols[j] * ax + cols[n + j] * ay if j <= k else 0.0
 
 
 @njit
-def _fill_tip(P, c, s, om2, p, J, jd):
-    """Tip p = sum_i l_i (c_i, s_i), J = dp/dq (2, n), J_dot qd = -sum_i l_i omega_i^2 (c_i, s_i)."""
+def _fill_tip(P, T, buf, op, oJ, ojd, want_p, want_J, want_jd):
+    """Tip p = sum_i l_i (c_i, s_i) into buf[op:op + 2], J = dp/dq into buf[oJ + r n + j], J_dot qd =
+    -sum_i l_i omega_i^2 (c_i, s_i) into buf[ojd:ojd + 2]."""
     n = _n_of(P)
-    L = P[1:]
-    px, py = 0.0, 0.0
-    for i in range(1, n):
-        px += L[i] * c[i]
-        py += L[i] * s[i]
-    p[0], p[1] = px + L[0] * c[0], py + L[0] * s[0]
-    tx, ty = -L[n - 1] * s[n - 1], L[n - 1] * c[n - 1]
-    for j in range(n - 1, -1, -1):
-        J[0, j], J[1, j] = tx, ty
-        if j:
-            tx = tx - L[j - 1] * s[j - 1]
-            ty = ty + L[j - 1] * c[j - 1]
-    jx, jy = -L[0] * c[0] * om2[0], -L[0] * s[0] * om2[0]
-    for i in range(1, n):
-        jx = jx - L[i] * c[i] * om2[i]
-        jy = jy - L[i] * s[i] * om2[i]
-    jd[0], jd[1] = jx, jy
+    if want_p:
+        px, py = 0.0, 0.0
+        for i in range(1, n):
+            px += P[1 + i] * T[0, i]
+            py += P[1 + i] * T[1, i]
+        buf[op], buf[op + 1] = px + P[1] * T[0, 0], py + P[1] * T[1, 0]
+    if want_J:
+        _columns(P, T, n - 1, P[n], buf, oJ, oJ + n)
+    if want_jd:
+        jx, jy = -P[1] * T[0, 0] * T[2, 0], -P[1] * T[1, 0] * T[2, 0]
+        for i in range(1, n):
+            jx = jx - P[1 + i] * T[0, i] * T[2, i]
+            jy = jy - P[1 + i] * T[1, i] * T[2, i]
+        buf[ojd], buf[ojd + 1] = jx, jy
 
 
 @njit
-def _known(P, dq):
-    """D0 = diag(armature) (n, n), b0 = damping * dq (n,)."""
+def _fill_known(P, dq, buf, oD0, ob0):
+    """D0 = diag(armature) into buf[oD0 + j n + i], b0 = damping * dq into buf[ob0 + j]."""
     n = _n_of(P)
-    D0, b0 = np.zeros((n, n)), np.empty(n)
     for j in range(n):
-        D0[j, j] = P[1 + 3 * n + j]
-        b0[j] = P[1 + 4 * n + j] * dq[j]
-    return D0, b0
+        for i in range(n):
+            buf[oD0 + j * n + i] = 0.0
+        buf[oD0 + j * n + j] = P[1 + 3 * n + j]
+        buf[ob0 + j] = P[1 + 4 * n + j] * dq[j]
 
 
 @njit
-def chain_inertia(P, q):
-    """(D0 (n, n), Ds (n, n, n)), kg m^2 (per kg)."""
+def chain_tick_terms_into(P, q, dq, out):
+    """The seven terms at (q, dq) into the flat buffer ``out`` (:func:`.kernels.term_size` (n, n, 2)), the
+    trigonometry computed once."""
     n = _n_of(P)
-    c, s, om2 = _trig(P, q, q)
-    Ds = np.empty((n, n, n))
-    _fill_links(P, c, s, om2, Ds, Ds[0], True, False)
-    return _known(P, q)[0], Ds
-
-
-@njit
-def chain_bias(P, q, dq):
-    """(b0 (n,), bs (n, n)), N m (per kg)."""
-    n = _n_of(P)
-    c, s, om2 = _trig(P, q, dq)
-    bs = np.empty((n, n))
-    _fill_links(P, c, s, om2, np.empty((1, 1, 1)), bs, False, True)
-    return _known(P, dq)[1], bs
-
-
-@njit
-def chain_task(P, q, dq):
-    """(p (2,), J (2, n), jd (2,)) of the tip, m, m/rad, m/s^2."""
-    n = _n_of(P)
-    c, s, om2 = _trig(P, q, dq)
-    p, J, jd = np.empty(2), np.empty((2, n)), np.empty(2)
-    _fill_tip(P, c, s, om2, p, J, jd)
-    return p, J, jd
+    o1, o2, o3, o4, o5, o6 = term_offsets(n, n, 2)
+    T = _trig(P, q, dq)
+    _fill_links(P, T, out, o1, o3, True, True)
+    _fill_tip(P, T, out, o4, o5, o6, True, True, True)
+    _fill_known(P, dq, out, 0, o2)
 
 
 @njit
 def chain_tick_terms(P, q, dq):
-    """(D0, Ds, b0, bs, p, J, jd) at (q, dq) (:mod:`.kernels`), the trigonometry computed once."""
+    """(D0, Ds, b0, bs, p, J, jd) at (q, dq) (:mod:`.kernels`)."""
     n = _n_of(P)
-    c, s, om2 = _trig(P, q, dq)
-    Ds, bs = np.empty((n, n, n)), np.empty((n, n))
-    _fill_links(P, c, s, om2, Ds, bs, True, True)
-    p, J, jd = np.empty(2), np.empty((2, n)), np.empty(2)
-    _fill_tip(P, c, s, om2, p, J, jd)
-    D0, b0 = _known(P, dq)
-    return D0, Ds, b0, bs, p, J, jd
+    out = np.empty(term_size(n, n, 2))
+    chain_tick_terms_into(P, q, dq, out)
+    return term_views(out, n, n, 2)
 
 
 @njit
 def chain_potential(P, q):
     """(V0, Vs (n,)): V0 = 0, V_k = g y_k of link k's mass point, J per kg."""
     n = _n_of(P)
-    g, L, a = P[0], P[1:], P[1 + n:]
+    g = P[0]
     Vs = np.empty(n)
     phi, y = 0.0, 0.0
     for k in range(n):
         phi = q[k] + phi if k else q[0]
         sk = math.sin(phi)
-        Vs[k] = g * (y + a[k] * sk)
-        y += L[k] * sk
+        Vs[k] = g * (y + P[1 + n + k] * sk)
+        y += P[1 + k] * sk
     return 0.0, Vs
 
 
@@ -187,7 +169,7 @@ def chain_potential(P, q):
 def chain_energies(P, q, dq):
     """(e0, es (n,)): e0 = dq^T D0 dq / 2, es_k = dq^T D_k dq / 2 + V_k, J (per kg)."""
     n = _n_of(P)
-    D0, Ds = chain_inertia(P, q)
+    D0, Ds = chain_tick_terms(P, q, dq)[:2]
     V0, es = chain_potential(P, q)
     e0 = V0
     for j in range(n):
@@ -202,98 +184,102 @@ def chain_energies(P, q, dq):
 
 
 @njit
-def chain_enclose(P, q_lo, q_hi, dq_lo, dq_hi):
-    """Enclosures over the state box (:mod:`.kernels`): the formulas of :func:`chain_tick_terms` in interval
-    arithmetic (:mod:`.interval`), in the same order of operations."""
+def _iv_columns(P, W, k, ak, lo, hi, ox, oy):
+    """:func:`_columns` in interval arithmetic (W rows: cos lo, hi, sin lo, hi of phi): x into
+    (lo, hi)[ox + j], y into (lo, hi)[oy + j]."""
+    txl, txh = iv_mul_f(W[2, k], W[3, k], -ak)
+    tyl, tyh = iv_mul_f(W[0, k], W[1, k], ak)
+    for j in range(k, -1, -1):
+        lo[ox + j], hi[ox + j], lo[oy + j], hi[oy + j] = txl, txh, tyl, tyh
+        if j:
+            u, v = iv_mul_f(W[2, j - 1], W[3, j - 1], P[j])
+            txl, txh = iv_sub(txl, txh, u, v)
+            u, v = iv_mul_f(W[0, j - 1], W[1, j - 1], P[j])
+            tyl, tyh = iv_add(tyl, tyh, u, v)
+
+
+@njit
+def chain_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi):
+    """Enclosures over the state box into the flat buffers lo, hi (:mod:`.kernels`): the formulas of
+    :func:`chain_tick_terms` in interval arithmetic (:mod:`.interval`), in the same order of operations."""
     n = _n_of(P)
-    g, L, a, I = P[0], P[1:], P[1 + n:], P[1 + 2 * n:]
-    cl, ch, sl, sh, ol, oh = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    g = P[0]
+    o1, o2, o3, o4, o5, o6 = term_offsets(n, n, 2)
+    lo[:] = 0.0
+    hi[:] = 0.0
+    W = np.empty((6, n))  # rows: cos phi (lo, hi), sin phi (lo, hi), omega^2 (lo, hi)
     pl, ph, wl, wh = q_lo[0], q_hi[0], dq_lo[0], dq_hi[0]
     for k in range(n):
         if k:
             pl, ph = iv_add(q_lo[k], q_hi[k], pl, ph)
             wl, wh = iv_add(dq_lo[k], dq_hi[k], wl, wh)
-        cl[k], ch[k] = iv_cos(pl, ph)
-        sl[k], sh[k] = iv_sin(pl, ph)
-        ol[k], oh[k] = iv_sq(wl, wh)
-    Dl, Dh, bl, bh = np.zeros((n, n, n)), np.zeros((n, n, n)), np.zeros((n, n)), np.zeros((n, n))
-    xl, xh, yl, yh = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        W[0, k], W[1, k] = iv_cos(pl, ph)
+        W[2, k], W[3, k] = iv_sin(pl, ph)
+        W[4, k], W[5, k] = iv_sq(wl, wh)
+    Xl, Xh = np.empty(2 * n), np.empty(2 * n)  # a link's columns: x at [j], y at [n + j]
     for k in range(n):
-        txl, txh = iv_mul_f(sl[k], sh[k], -a[k])
-        tyl, tyh = iv_mul_f(cl[k], ch[k], a[k])
-        for j in range(k, -1, -1):
-            xl[j], xh[j], yl[j], yh[j] = txl, txh, tyl, tyh
-            if j:
-                u, v = iv_mul_f(sl[j - 1], sh[j - 1], L[j - 1])
-                txl, txh = iv_sub(txl, txh, u, v)
-                u, v = iv_mul_f(cl[j - 1], ch[j - 1], L[j - 1])
-                tyl, tyh = iv_add(tyl, tyh, u, v)
-        u, v = iv_mul_f(cl[k], ch[k], -a[k])
-        axl, axh = iv_mul(u, v, ol[k], oh[k])
-        u, v = iv_mul_f(sl[k], sh[k], -a[k])
-        u, v = iv_mul(u, v, ol[k], oh[k])
+        ak, Ik = P[1 + n + k], P[1 + 2 * n + k]
+        _iv_columns(P, W, k, ak, Xl, Xh, 0, n)
+        u, v = iv_mul_f(W[0, k], W[1, k], -ak)
+        axl, axh = iv_mul(u, v, W[4, k], W[5, k])
+        u, v = iv_mul_f(W[2, k], W[3, k], -ak)
+        u, v = iv_mul(u, v, W[4, k], W[5, k])
         ayl, ayh = iv_add_f(u, v, g)
         for i in range(k):
-            u, v = iv_mul_f(cl[i], ch[i], L[i])
-            u, v = iv_mul(u, v, ol[i], oh[i])
+            u, v = iv_mul_f(W[0, i], W[1, i], P[1 + i])
+            u, v = iv_mul(u, v, W[4, i], W[5, i])
             axl, axh = iv_sub(axl, axh, u, v)
-            u, v = iv_mul_f(sl[i], sh[i], L[i])
-            u, v = iv_mul(u, v, ol[i], oh[i])
+            u, v = iv_mul_f(W[2, i], W[3, i], P[1 + i])
+            u, v = iv_mul(u, v, W[4, i], W[5, i])
             ayl, ayh = iv_sub(ayl, ayh, u, v)
         for j in range(k + 1):
             for m in range(j, k + 1):
-                u, v = iv_mul(xl[j], xh[j], xl[m], xh[m])
-                x, y = iv_mul(yl[j], yh[j], yl[m], yh[m])
+                u, v = iv_mul(Xl[j], Xh[j], Xl[m], Xh[m])
+                x, y = iv_mul(Xl[n + j], Xh[n + j], Xl[n + m], Xh[n + m])
                 u, v = iv_add(u, v, x, y)
-                u, v = iv_add_f(u, v, I[k])
-                Dl[k, j, m], Dh[k, j, m] = u, v
-                Dl[k, m, j], Dh[k, m, j] = u, v
-            u, v = iv_mul(xl[j], xh[j], axl, axh)
-            x, y = iv_mul(yl[j], yh[j], ayl, ayh)
-            bl[k, j], bh[k, j] = iv_add(u, v, x, y)
-    p_lo, p_hi = np.empty(2), np.empty(2)
-    for r in range(2):
-        fl, fh = (cl, ch) if r == 0 else (sl, sh)
-        u, v = iv_mul_f(fl[0], fh[0], L[0])
+                u, v = iv_add_f(u, v, Ik)
+                lo[o1 + (k * n + j) * n + m], hi[o1 + (k * n + j) * n + m] = u, v
+                lo[o1 + (k * n + m) * n + j], hi[o1 + (k * n + m) * n + j] = u, v
+            u, v = iv_mul(Xl[j], Xh[j], axl, axh)
+            x, y = iv_mul(Xl[n + j], Xh[n + j], ayl, ayh)
+            lo[o3 + k * n + j], hi[o3 + k * n + j] = iv_add(u, v, x, y)
+    for r in range(2):  # the tip: r = 0 (x, cos rows), r = 1 (y, sin rows)
+        rl, rh = 2 * r, 2 * r + 1
+        u, v = iv_mul_f(W[rl, 0], W[rh, 0], P[1])
         if n > 1:
-            tl, th = iv_mul_f(fl[1], fh[1], L[1])
+            tl, th = iv_mul_f(W[rl, 1], W[rh, 1], P[2])
             tl, th = iv_add_f(tl, th, 0.0)  # the sum's start (0 + t) widens as the Python sum did
             for i in range(2, n):
-                x, y = iv_mul_f(fl[i], fh[i], L[i])
+                x, y = iv_mul_f(W[rl, i], W[rh, i], P[1 + i])
                 tl, th = iv_add(tl, th, x, y)
-            p_lo[r], p_hi[r] = iv_add(tl, th, u, v)
+            lo[o4 + r], hi[o4 + r] = iv_add(tl, th, u, v)
         else:
-            p_lo[r], p_hi[r] = iv_add_f(u, v, 0.0)
-    Jl, Jh = np.empty((2, n)), np.empty((2, n))
-    txl, txh = iv_mul_f(sl[n - 1], sh[n - 1], -L[n - 1])
-    tyl, tyh = iv_mul_f(cl[n - 1], ch[n - 1], L[n - 1])
-    for j in range(n - 1, -1, -1):
-        Jl[0, j], Jh[0, j], Jl[1, j], Jh[1, j] = txl, txh, tyl, tyh
-        if j:
-            u, v = iv_mul_f(sl[j - 1], sh[j - 1], L[j - 1])
-            txl, txh = iv_sub(txl, txh, u, v)
-            u, v = iv_mul_f(cl[j - 1], ch[j - 1], L[j - 1])
-            tyl, tyh = iv_add(tyl, tyh, u, v)
-    jd_lo, jd_hi = np.empty(2), np.empty(2)
-    for r in range(2):
-        fl, fh = (cl, ch) if r == 0 else (sl, sh)
-        u, v = iv_mul_f(fl[0], fh[0], -L[0])
-        jl, jh = iv_mul(u, v, ol[0], oh[0])
+            lo[o4 + r], hi[o4 + r] = iv_add_f(u, v, 0.0)
+        u, v = iv_mul_f(W[rl, 0], W[rh, 0], -P[1])
+        jl, jh = iv_mul(u, v, W[4, 0], W[5, 0])
         for i in range(1, n):
-            u, v = iv_mul_f(fl[i], fh[i], L[i])
-            u, v = iv_mul(u, v, ol[i], oh[i])
+            u, v = iv_mul_f(W[rl, i], W[rh, i], P[1 + i])
+            u, v = iv_mul(u, v, W[4, i], W[5, i])
             jl, jh = iv_sub(jl, jh, u, v)
-        jd_lo[r], jd_hi[r] = jl, jh
-    D0 = np.zeros((n, n))
-    b0l, b0h = np.empty(n), np.empty(n)
+        lo[o6 + r], hi[o6 + r] = jl, jh
+    _iv_columns(P, W, n - 1, P[n], lo, hi, o5, o5 + n)
     for j in range(n):
-        D0[j, j] = P[1 + 3 * n + j]
-        b0l[j], b0h[j] = iv_mul_f(dq_lo[j], dq_hi[j], P[1 + 4 * n + j])
-    return D0, D0.copy(), Dl, Dh, b0l, b0h, bl, bh, p_lo, p_hi, Jl, Jh, jd_lo, jd_hi
+        lo[j * n + j] = hi[j * n + j] = P[1 + 3 * n + j]
+        lo[o2 + j], hi[o2 + j] = iv_mul_f(dq_lo[j], dq_hi[j], P[1 + 4 * n + j])
 
 
-CHAIN_KERNELS = ModelKernels(chain_tick_terms, chain_inertia, chain_bias, chain_task, chain_potential,
-                             chain_energies, chain_enclose)
+@njit
+def chain_enclose(P, q_lo, q_hi, dq_lo, dq_hi):
+    """The 14 enclosure arrays (:mod:`.kernels`)."""
+    n = _n_of(P)
+    size = term_size(n, n, 2)
+    lo, hi = np.empty(size), np.empty(size)
+    chain_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
+    return enclosure_views(lo, hi, n, n, 2)
+
+
+CHAIN_KERNELS = ModelKernels(chain_tick_terms, chain_tick_terms_into, chain_potential, chain_energies, chain_enclose,
+                             chain_enclose_into)
 
 
 def _check_lengths(lengths) -> tuple[float, ...]:
@@ -331,6 +317,7 @@ class PlanarChain(CompiledTerms):
     psd_basis = True
     kernels = CHAIN_KERNELS  # compiled terms (:mod:`.kernels`); kernel_params: see the layout above them
     kernel_kind = KIND_CHAIN
+    kernel_task_dim = 2
 
     def __init__(self, lengths=(0.5, 0.4, 0.3), link: str = "point", armature=0.0, damping=0.0, g: float = 9.81):
         self.lengths = _check_lengths(lengths)

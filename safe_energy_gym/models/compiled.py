@@ -7,6 +7,10 @@ slowly and cannot cache its caller; a branch on an int costs nothing).
     D0, Ds, b0, bs, p, J, jd = tick_terms_by_kind(kind, P, q, dq)                  # inside your @njit code
     D0l, D0h, Dl, Dh, b0l, b0h, bl, bh, pl, ph, Jl, Jh, jdl, jdh = enclose_by_kind(kind, P, q_lo, q_hi, dq_lo, dq_hi)
     e0, es = energies_by_kind(kind, P, q, dq)
+    # allocation-free: buffers of term_size(*model.term_dims), made once
+    tick_terms_into_by_kind(kind, P, q, dq, out)
+    enclose_into_by_kind(kind, P, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
+    D0, Ds, b0, bs, p, J, jd = term_views(out, n, p, m)                            # views, no copy
 
 The outputs' layouts are those of :mod:`.kernels` (every kind returns arrays of the same ndim, so one
 compiled caller serves all three). A model without ``kernel_kind`` (a user's model) has no compiled terms:
@@ -16,10 +20,16 @@ call its Python methods.
 from __future__ import annotations
 
 from ..cbf._jit import njit
-from .arm import arm_energies, arm_enclose, arm_tick_terms
-from .chain import chain_energies, chain_enclose, chain_tick_terms
-from .kernels import KIND_ARM, KIND_PENDULUM
-from .pendulum import pendulum_energies, pendulum_enclose, pendulum_tick_terms
+from .arm import arm_enclose, arm_enclose_into, arm_energies, arm_tick_terms, arm_tick_terms_into
+from .chain import chain_enclose, chain_enclose_into, chain_energies, chain_tick_terms, chain_tick_terms_into
+from .kernels import KIND_ARM, KIND_PENDULUM, enclosure_views, term_size, term_views
+from .pendulum import (
+    pendulum_enclose,
+    pendulum_enclose_into,
+    pendulum_energies,
+    pendulum_tick_terms,
+    pendulum_tick_terms_into,
+)
 
 
 @njit
@@ -44,6 +54,60 @@ def enclose_by_kind(kind, P, q_lo, q_hi, dq_lo, dq_hi):
 
 
 @njit
+def inertia_by_kind(kind, P, q):
+    """(D0 (n, n), Ds (p, n, n)): the inertia part of :func:`tick_terms_by_kind` (dq = q, unused by it)."""
+    t = tick_terms_by_kind(kind, P, q, q)
+    return t[0], t[1]
+
+
+@njit
+def bias_by_kind(kind, P, q, dq):
+    """(b0 (n,), bs (p, n)): the bias part of :func:`tick_terms_by_kind`."""
+    t = tick_terms_by_kind(kind, P, q, dq)
+    return t[2], t[3]
+
+
+@njit
+def point_by_kind(kind, P, q):
+    """The task point p (m,)."""
+    return tick_terms_by_kind(kind, P, q, q)[4]
+
+
+@njit
+def jacobian_by_kind(kind, P, q):
+    """The task Jacobian J (m, n)."""
+    return tick_terms_by_kind(kind, P, q, q)[5]
+
+
+@njit
+def jdot_qdot_by_kind(kind, P, q, dq):
+    """J_dot dq (m,)."""
+    return tick_terms_by_kind(kind, P, q, dq)[6]
+
+
+@njit
+def tick_terms_into_by_kind(kind, P, q, dq, out):
+    """The seven terms into the flat buffer ``out`` of :func:`.kernels.term_size` (layout: :mod:`.kernels`)."""
+    if kind == KIND_PENDULUM:
+        pendulum_tick_terms_into(P, q, dq, out)
+    elif kind == KIND_ARM:
+        arm_tick_terms_into(P, q, dq, out)
+    else:
+        chain_tick_terms_into(P, q, dq, out)
+
+
+@njit
+def enclose_into_by_kind(kind, P, q_lo, q_hi, dq_lo, dq_hi, lo, hi):
+    """The enclosure's lower and upper ends into the flat buffers lo, hi of :func:`.kernels.term_size`."""
+    if kind == KIND_PENDULUM:
+        pendulum_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
+    elif kind == KIND_ARM:
+        arm_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
+    else:
+        chain_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
+
+
+@njit
 def energies_by_kind(kind, P, q, dq):
     """(e0 float, es (p,)): kinetic plus potential energy per unit scale, J."""
     if kind == KIND_PENDULUM:
@@ -53,4 +117,8 @@ def energies_by_kind(kind, P, q, dq):
     return chain_energies(P, q, dq)
 
 
-__all__ = ["enclose_by_kind", "energies_by_kind", "tick_terms_by_kind"]
+__all__ = [
+    "bias_by_kind", "enclose_by_kind", "enclose_into_by_kind", "enclosure_views", "energies_by_kind", "inertia_by_kind",
+    "jacobian_by_kind", "jdot_qdot_by_kind", "point_by_kind", "term_size", "term_views", "tick_terms_by_kind",
+    "tick_terms_into_by_kind",
+]

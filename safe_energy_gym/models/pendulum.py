@@ -20,47 +20,47 @@ import numpy as np
 from .._validate import check_nonnegative, check_positive
 from ..cbf._jit import njit
 from .interval import iv_mul_f, iv_sin
-from .kernels import KIND_PENDULUM, CompiledTerms, ModelKernels
+from .kernels import KIND_PENDULUM, CompiledTerms, ModelKernels, enclosure_views, term_views
 
 # ---- compiled terms (P = (L, g), :mod:`.kernels` for the layouts) ----
 
 
 @njit
-def _fill_bias(P, q, dq, b0, bs):
+def _fill_inertia(P, q, buf, oD0, oDs):
+    """D0 = 0, A_1 = [[1]]: D = m of (59) (flat buffer at offsets, :func:`.kernels.term_offsets`)."""
+    buf[oD0] = 0.0
+    buf[oDs] = 1.0
+
+
+@njit
+def _fill_bias(P, q, dq, buf, ob0, obs):
     """b0 = 0, b_1 = -(g/L) sin(theta) of (59), N m per kg."""
-    b0[0] = 0.0
-    bs[0, 0] = -(P[1] / P[0]) * math.sin(q[0])
+    buf[ob0] = 0.0
+    buf[obs] = -(P[1] / P[0]) * math.sin(q[0])
 
 
 @njit
-def pendulum_inertia(P, q):
-    """(D0 (1, 1), Ds (1, 1, 1)) = (0, [[1]]): D = m of (59)."""
-    return np.zeros((1, 1)), np.ones((1, 1, 1))
+def _fill_task(P, q, dq, buf, op, oJ, ojd):
+    """p = theta (rad), J = [[1]], J_dot qdot = 0."""
+    buf[op] = q[0]
+    buf[oJ] = 1.0
+    buf[ojd] = 0.0
 
 
 @njit
-def pendulum_bias(P, q, dq):
-    """(b0 (1,), bs (1, 1))."""
-    b0, bs = np.empty(1), np.empty((1, 1))
-    _fill_bias(P, q, dq, b0, bs)
-    return b0, bs
-
-
-@njit
-def pendulum_task(P, q, dq):
-    """(p (1,), J (1, 1), jd (1,)) = (theta, [[1]], 0)."""
-    p = np.empty(1)
-    p[0] = q[0]
-    return p, np.ones((1, 1)), np.zeros(1)
+def pendulum_tick_terms_into(P, q, dq, out):
+    """The seven terms at (q, dq) into the flat buffer ``out`` (:func:`.kernels.term_size` (1, 1, 1) = 7)."""
+    _fill_inertia(P, q, out, 0, 1)
+    _fill_bias(P, q, dq, out, 2, 3)
+    _fill_task(P, q, dq, out, 4, 5, 6)
 
 
 @njit
 def pendulum_tick_terms(P, q, dq):
     """(D0, Ds, b0, bs, p, J, jd) at (q, dq) (:mod:`.kernels`)."""
-    D0, Ds = pendulum_inertia(P, q)
-    b0, bs = pendulum_bias(P, q, dq)
-    p, J, jd = pendulum_task(P, q, dq)
-    return D0, Ds, b0, bs, p, J, jd
+    out = np.empty(7)
+    pendulum_tick_terms_into(P, q, dq, out)
+    return term_views(out, 1, 1, 1)
 
 
 @njit
@@ -80,20 +80,26 @@ def pendulum_energies(P, q, dq):
 
 
 @njit
-def pendulum_enclose(P, q_lo, q_hi, dq_lo, dq_hi):
-    """Enclosures over the state box (:mod:`.kernels`): b_1 = -(g/L) sin(theta) by interval evaluation."""
+def pendulum_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi):
+    """Enclosures over the state box into the flat buffers lo, hi (:mod:`.kernels`): b_1 = -(g/L) sin(theta)
+    by interval evaluation, p = theta the box itself, the other terms constant."""
+    pendulum_tick_terms_into(P, q_lo, dq_lo, lo)
+    pendulum_tick_terms_into(P, q_hi, dq_hi, hi)  # D0, Ds, b0, p (theta), J, jd are exact
     sl, sh = iv_sin(q_lo[0], q_hi[0])
-    bl, bh = iv_mul_f(sl, sh, -(P[1] / P[0]))
-    bs_lo, bs_hi = np.empty((1, 1)), np.empty((1, 1))
-    bs_lo[0, 0], bs_hi[0, 0] = bl, bh
-    p_lo, p_hi = np.empty(1), np.empty(1)
-    p_lo[0], p_hi[0] = q_lo[0], q_hi[0]
-    return (np.zeros((1, 1)), np.zeros((1, 1)), np.ones((1, 1, 1)), np.ones((1, 1, 1)), np.zeros(1), np.zeros(1),
-            bs_lo, bs_hi, p_lo, p_hi, np.ones((1, 1)), np.ones((1, 1)), np.zeros(1), np.zeros(1))
+    lo[3], hi[3] = iv_mul_f(sl, sh, -(P[1] / P[0]))  # bs[0, 0]
 
 
-PENDULUM_KERNELS = ModelKernels(pendulum_tick_terms, pendulum_inertia, pendulum_bias, pendulum_task,
-                                pendulum_potential, pendulum_energies, pendulum_enclose)
+@njit
+def pendulum_enclose(P, q_lo, q_hi, dq_lo, dq_hi):
+    """The 14 enclosure arrays (:mod:`.kernels`)."""
+    lo, hi = np.empty(7), np.empty(7)
+    pendulum_enclose_into(P, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
+    return enclosure_views(lo, hi, 1, 1, 1)
+
+
+PENDULUM_KERNELS = ModelKernels(pendulum_tick_terms, pendulum_tick_terms_into, pendulum_potential, pendulum_energies,
+                                pendulum_enclose, pendulum_enclose_into)
+
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,7 @@ class Pendulum(CompiledTerms):
     psd_basis = True
     kernels = PENDULUM_KERNELS  # compiled terms (:mod:`.kernels`); kernel_params = (L, g)
     kernel_kind = KIND_PENDULUM
+    kernel_task_dim = 1
 
     def __post_init__(self) -> None:
         check_positive(self.length, "Pendulum.length")

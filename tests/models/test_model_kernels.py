@@ -16,7 +16,14 @@ import pytest
 
 from safe_energy_gym.errors import InvalidParameterError
 from safe_energy_gym.models import Pendulum, PlanarChain, TwoLinkArm
-from safe_energy_gym.models.compiled import enclose_by_kind, energies_by_kind, tick_terms_by_kind
+from safe_energy_gym.models.compiled import (
+    enclose_by_kind,
+    enclose_into_by_kind,
+    energies_by_kind,
+    tick_terms_by_kind,
+    tick_terms_into_by_kind,
+)
+from safe_energy_gym.models.kernels import term_offsets, term_size, term_views
 from safe_energy_gym.models.interval import iv_cos, iv_sin, iv_sq
 
 from reference_enclosures import reference_enclosure
@@ -170,6 +177,29 @@ def test_compiled_entries_by_kind_equal_the_model_methods(name):
             assert np.array_equal(a, b)
         e0, es = energies_by_kind(kind, P, q, dq)
         assert (e0, es.tolist()) == (m.energy_basis(q, dq)[0], m.energy_basis(q, dq)[1].tolist())
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_into_kernels_fill_the_documented_flat_layout_with_the_same_values(name):
+    m = MODELS[name]
+    rng = np.random.default_rng(18)
+    n, p, k = m.term_dims
+    size = term_size(n, p, k)
+    assert term_offsets(n, p, k)[-1] + k == size
+    out = np.full(size, np.nan)
+    lo, hi = np.full(size, np.nan), np.full(size, np.nan)
+    for q_lo, q_hi, dq_lo, dq_hi in _boxes(m, rng, 6):
+        q, dq = 0.5 * (q_lo + q_hi), 0.5 * (dq_lo + dq_hi)
+        tick_terms_into_by_kind(m.kernel_kind, m.kernel_params, q, dq, out)
+        m.kernels.tick_terms_into(m.kernel_params, q, dq, out)
+        flat = np.concatenate([t.ravel() for t in m.tick_terms(q, dq)])
+        assert np.array_equal(out, flat)
+        for a, b in zip(term_views(out, n, p, k), m.tick_terms(q, dq), strict=True):
+            assert a.shape == b.shape and np.array_equal(a, b)
+        enclose_into_by_kind(m.kernel_kind, m.kernel_params, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
+        arrays = m.enclose_arrays(q_lo, q_hi, dq_lo, dq_hi)
+        assert np.array_equal(lo, np.concatenate([a.ravel() for a in arrays[0::2]]))
+        assert np.array_equal(hi, np.concatenate([a.ravel() for a in arrays[1::2]]))
 
 
 def test_interval_sin_cos_and_square_contain_sampled_points_and_handle_wide_and_odd_ranges():

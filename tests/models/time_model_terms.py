@@ -4,8 +4,10 @@
 
 Prints, per model, p50 / p99 in microseconds of: the five protocol methods called in turn (what the
 general filter called per tick before ``tick_terms``), ``tick_terms`` (one compiled call), ``enclose``
-(Enclosure objects) and ``enclose_arrays`` (arrays only), and ``potential_basis``. Timing is noisy on a
-shared machine: compare the ratios within one run.
+(Enclosure objects) and ``enclose_arrays`` (arrays only), and ``potential_basis``, all from Python; then the
+same terms called from compiled code (:mod:`safe_energy_gym.models.compiled`: ``tick_terms_by_kind``,
+``tick_terms_into_by_kind``, ``enclose_into_by_kind``, ``energies_by_kind``), per call, p50 / p99 over blocks of
+200 calls. Timing is noisy on a shared machine: compare the ratios within one run.
 """
 
 from __future__ import annotations
@@ -15,7 +17,36 @@ import time
 
 import numpy as np
 
+from safe_energy_gym.cbf._jit import njit
 from safe_energy_gym.models import Pendulum, PlanarChain, TwoLinkArm
+from safe_energy_gym.models.compiled import (
+    enclose_into_by_kind,
+    energies_by_kind,
+    tick_terms_by_kind,
+    tick_terms_into_by_kind,
+)
+from safe_energy_gym.models.kernels import term_size
+
+BLOCK = 200
+
+
+@njit
+def _njit_block(which, kind, P, q, dq, r, out, lo, hi, reps):
+    """``reps`` compiled calls of one entry (which: 0 tick_terms, 1 tick_terms_into, 2 enclose_into,
+    3 energies); returns a checksum so that nothing is optimised away."""
+    acc = 0.0
+    for _ in range(reps):
+        if which == 0:
+            acc += tick_terms_by_kind(kind, P, q, dq)[1][0, 0, 0]
+        elif which == 1:
+            tick_terms_into_by_kind(kind, P, q, dq, out)
+            acc += out[1]
+        elif which == 2:
+            enclose_into_by_kind(kind, P, q - r, q + r, dq - r, dq + r, lo, hi)
+            acc += hi[1]
+        else:
+            acc += energies_by_kind(kind, P, q, dq)[0]
+    return acc
 
 MODELS = {
     "pendulum": Pendulum(),
@@ -62,6 +93,13 @@ def main() -> None:
         for cname, fn in calls.items():
             p50, p99 = _times(fn, args.repeat)
             print(f"{name:22s} {cname:16s} {p50:8.2f} {p99:8.2f}")
+        size = term_size(*m.term_dims)
+        out, lo, hi = np.empty(size), np.empty(size), np.empty(size)
+        for which, cname in enumerate(("njit tick_terms", "njit terms_into", "njit enclose_into", "njit energies")):
+            def block(which=which, m=m, q=q, dq=dq, r=r, out=out, lo=lo, hi=hi):
+                _njit_block(which, m.kernel_kind, m.kernel_params, q, dq, r, out, lo, hi, BLOCK)
+            p50, p99 = _times(block, max(args.repeat // 10, 50))
+            print(f"{name:22s} {cname:16s} {p50 / BLOCK:8.3f} {p99 / BLOCK:8.3f}")
 
 
 if __name__ == "__main__":
