@@ -659,6 +659,13 @@ def violation(BA, Ba, Bd, sub, pos, sg, c0, thr, u) -> float:
     """Rigorous upper bound of max over the entries e and sub-boxes of sg_e L_e(u, s) - thr_e (bernstein
     .max_value per entry: max_r (sg BA_r u - sg Ba_r) / Bd_r + sg c0 - thr_r, plus ROW_SLACK (max |.| + 1));
     inf if some Bd_r <= 0; -inf without entries."""
+    return violation_above(BA, Ba, Bd, sub, pos, sg, c0, thr, u, math.inf)
+
+
+@njit
+def violation_above(BA, Ba, Bd, sub, pos, sg, c0, thr, u, stop: float) -> float:
+    """:func:`violation`, or as soon as it is known to be >= ``stop`` a value >= ``stop`` (a lower bound of
+    it: the running maxima only grow), for ranking candidates without finishing the losers."""
     R, n, _ = BA.shape
     for r in range(R):
         if not Bd[r] > 0.0:
@@ -679,6 +686,8 @@ def violation(BA, Ba, Bd, sub, pos, sg, c0, thr, u) -> float:
                 mx = val
             if abs(val) > amx or val != val:
                 amx = abs(val)
+            if mx + ROW_SLACK * (amx + 1.0) >= stop:
+                return mx + ROW_SLACK * (amx + 1.0)
         worst = max(worst, mx + ROW_SLACK * (amx + 1.0))
     return worst
 
@@ -815,14 +824,14 @@ def fallback_torque(u_clip, u_last, D0, Ds, S, Cf, U, BA, Ba, Bd, sub, pos, sg, 
     for i in range(n):
         last[i] = min(max(u_last[i], -U[i]), U[i])
     for u in (u_clip, zero, last):
-        v = violation(BA, Ba, Bd, sub, pos, sg, c0, thr, u)
+        v = violation_above(BA, Ba, Bd, sub, pos, sg, c0, thr, u, best_v)
         if v < best_v:
             best_v = v
             best = u.copy()
     for e in range(Cf.shape[0]):
         br = brake_candidates(D0, Ds, S, Cf[e], U)
         for r in range(br.shape[0]):
-            v = violation(BA, Ba, Bd, sub, pos, sg, c0, thr, br[r])
+            v = violation_above(BA, Ba, Bd, sub, pos, sg, c0, thr, br[r], best_v)
             if v < best_v:
                 best_v = v
                 best = br[r].copy()
