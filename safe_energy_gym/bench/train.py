@@ -18,7 +18,8 @@ else the recipe's ``n_steps``, >= 10 chunks of >= 2048 steps, >= 20480 steps per
 ``..._unfiltered``, and the ratios ``native_filtered_over_dummy_unfiltered`` (the issue's target: >= 1.0),
 ``native_filtered_over_native_unfiltered``, ``dummy_filtered_over_dummy_unfiltered``,
 ``native_over_dummy_filtered`` (each also in process CPU time, ``..._cpu``, and as the median over the chunks
-of the ratio of neighbouring chunks, ``..._p50``, which load that changes during the run hits less). A cell
+of the ratio of neighbouring chunks, ``..._p50``, which load that changes during the run hits less, and as the
+ratio of the learners' fastest chunks, ``..._best``). A cell
 whose vector env cannot be built (e.g. an id without a native vector env) is left out with a warning.
 """
 
@@ -184,4 +185,8 @@ def _run_vec(quick: bool, n: int, name: str, env: str) -> list[dict]:
                          "context": ctx + what + f"; median over the {len(rounds)} chunks of the per-chunk ratio "
                          f"(min {rounds[0]:.3f}, max {rounds[-1]:.3f}): neighbouring chunks, less sensitive to "
                          "load that changes during the run"})
+            best_a, best_b = (max(s_ / t_ for t_, s_ in per_chunk[k]) for k in (a, b))
+            recs.append({"name": f"{base}/{rname}_best", "value": best_a / best_b, "unit": "x",
+                         "context": ctx + what + "; steps/s of each learner's fastest chunk (other load only "
+                         "slows a chunk down: the least disturbed chunks compared)"})
     return recs
