@@ -18,6 +18,12 @@ Data layout (all float64):
   (1 / (2 a_b), s^2/rad), ``LEARNING`` (1.0 while the interval is wider than 0.01 %), ``HAS_PREV`` and
   ``PREV_TH``, ``PREV_OM``, ``PREV_T`` (the last tick's state and held torque, for the identification).
 
+The per-env helpers of the common path (:func:`tick`, :func:`free_ok`, the fast path and its faces, the
+clips) are compiled with ``inline="always"``: numba inlines them into the batch loops at the IR level (the
+same floating-point operations; no call passing the ``P`` and ``S`` arrays per env, which costs tens of ns
+here). The slow path (:func:`decide_slow`, the identification, the probe) stays a call: inlining it too
+made the loops slower.
+
 Python's ``max``/``min`` keep the first argument unless the second is strictly larger/smaller; the
 helpers :func:`_pmax` / :func:`_pmin` do the same, so NaN propagates exactly as in the Python reference.
 """
@@ -45,19 +51,19 @@ N_STATE = 11
 FAST, SLOW_CERTIFIED, SLOW_OUTSIDE, INFEASIBLE, BROKE_DOWN, PROBED = range(6)
 
 
-@njit
+@njit(inline="always")
 def _pmax(a: float, b: float) -> float:
     """Python's max(a, b): a unless b > a."""
     return b if b > a else a
 
 
-@njit
+@njit(inline="always")
 def _pmin(a: float, b: float) -> float:
     """Python's min(a, b): a unless b < a."""
     return b if b < a else a
 
 
-@njit
+@njit(inline="always")
 def clip_box(t: float, u: float) -> float:
     """t clipped to [-u, u] (N m); NaN stays NaN only if it was NaN."""
     return t if -u <= t <= u else (u if t > u else -u)
@@ -169,7 +175,7 @@ def identify(P, S, i, th: float, om: float) -> None:
         set_interval(P, S, i, new_lo, new_hi)
 
 
-@njit
+@njit(inline="always")
 def accel_s(dt: float, gl: float, w_lo: float, w_hi: float, t_f: float, sig_sin: float, om0: float) -> float:
     """A(T_f) of (S2): worst-case face acceleration (rad/s^2) under sigma*T = t_f (N m), for w = 1/m in
     [w_lo, w_hi] (1/kg), tick dt (s), g/L = gl (rad/s^2). Scalars only."""
@@ -178,7 +184,7 @@ def accel_s(dt: float, gl: float, w_lo: float, w_hi: float, t_f: float, sig_sin:
     return t_f * w + gl * _pmin(1.0, sig_sin + delta)
 
 
-@njit
+@njit(inline="always")
 def accel(P, S, i, t_f: float, sig_sin: float, om0: float) -> float:
     """:func:`accel_s` for env i's interval."""
     return accel_s(P[DT], P[GL], S[i, W_LO], S[i, W_HI], t_f, sig_sin, om0)
@@ -244,7 +250,7 @@ def interval(P, S, i, th: float, om: float):
     return t_lo, t_hi
 
 
-@njit
+@njit(inline="always")
 def inside_s(position: bool, inv: float, eps: float, upper: float, lower: float, v_max: float, eps_v: float,
              th: float, om: float) -> bool:
     """True if (theta, theta_dot) lies in the invariant set: h_s >= 0 of (S1) for both faces (position;
@@ -259,7 +265,7 @@ def inside_s(position: bool, inv: float, eps: float, upper: float, lower: float,
     return d - eps - (v * v * inv if v > 0.0 else 0.0) >= 0.0
 
 
-@njit
+@njit(inline="always")
 def inside(P, S, i, th: float, om: float) -> bool:
     """:func:`inside_s` for env i."""
     return inside_s(P[POSITION] != 0.0, S[i, INV_2AB], P[EPS_D], P[UPPER], P[LOWER], P[V_MAX], P[EPS_V], th, om)
@@ -295,7 +301,7 @@ def least_violating(P, S, i, th: float, om: float, t_ref: float, t_lo: float, t_
     return best
 
 
-@njit
+@njit(inline="always")
 def fast_face(d: float, v: float, drop: float, eps: float, inv: float, t_max: float, lam: float,
               h_smooth: float) -> bool:
     """One position face of the fast path: h_end >= d - eps - drop for every torque in the box, against
@@ -308,7 +314,7 @@ def fast_face(d: float, v: float, drop: float, eps: float, inv: float, t_max: fl
     return x >= decay_target(h0, lam, h_smooth)  # NaN-safe
 
 
-@njit
+@njit(inline="always")
 def fast_path(position: bool, a_abs_dt: float, inv: float, dt: float, eps: float, upper: float, lower: float,
               t_max: float, lam: float, h_smooth: float, v_max: float, eps_v: float, th: float, om: float) -> bool:
     """True if no torque in the box can make a constraint bind within this tick (the worst acceleration
@@ -322,7 +328,7 @@ def fast_path(position: bool, a_abs_dt: float, inv: float, dt: float, eps: float
             and fast_face(th - lower, -om, drop, eps, inv, t_max, lam, h_smooth))
 
 
-@njit
+@njit(inline="always")
 def free_ok(P, S, i, th: float, om: float, n: int) -> bool:
     """True if the clipped reference is admissible at each of the next n ticks whatever the state does
     (see :meth:`~.sampled_pendulum.SampledPendulumFilter.free_ticks`)."""
@@ -371,7 +377,7 @@ def probe_torque(P, S, i, th: float, om: float, fast: bool) -> float:
     return _pmin(_pmax(t, _pmax(t_lo, -u)), _pmin(t_hi, u))
 
 
-@njit
+@njit(inline="always")
 def applied(t: float, u: float, om: float) -> float:
     """The torque that reaches the plant (:meth:`~.base.SafetyFilter._record`): t if inside [-u, u], the
     box end if beyond, the joint brake -u sign(om) if NaN."""
@@ -382,7 +388,7 @@ def applied(t: float, u: float, om: float) -> float:
     return u if t > u else -u
 
 
-@njit
+@njit(inline="always")
 def tick(P, S, i, th: float, om: float, t_ref: float):
     """One tick of env i: identification from its previous tick (while learning), then the decision
     (:func:`fast_path`, else :func:`decide_slow`), then (while the interval is not proven) a probe (:func:`probe_torque`); the applied torque is
