@@ -38,7 +38,7 @@ rigorously, for each position face f (and for pairs of faces, one torque for bot
 increase with a_reg. If m(a_reg) >= a_reg, a_b = a_reg is certified; if 0 < m(a_reg) < a_reg, a_b = m(a_reg)
 is certified too (R(m) is inside R(a_reg), where the bound holds). :func:`certified_braking_authority`
 verifies a target a_reg (boxes are refined only while their bound is below it, so a target well below
-the true authority is cheap) or, without one, tries decreasing shares of a sampled estimate.
+the true authority is cheap) or, without one, tries increasing shares of a sampled estimate.
 
 **What is proven** (assumptions: the model's enclosures are rigorous, D_i PSD, s > 0, float rounding
 covered by a relative 1e-12 per interval operation and 1e-10 on the Bernstein transform):
@@ -843,7 +843,7 @@ def sample_region(model, faces, a_reg: float, count: int, seed: int = 0, eps_d: 
         pt = np.asarray(model.task_point(q), dtype=float)
         J = np.asarray(model.task_jacobian(q), dtype=float)
         edge = rng.uniform() < edge_share
-        if region.cramer:
+        if region.cramer and region.task_axes_boxed:
             vlo, vhi = np.full(k, -np.inf), np.full(k, np.inf)
             for _, ax, _j, sg, bound in region.faces:
                 if ax is None:
@@ -904,7 +904,7 @@ def sampled_braking_authority(model, faces, u_max, q, dq, scales) -> np.ndarray:
 def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_reg: float | None = None,
                                 eps_d: float = 1e-4, pairs: str = "near", pair_distance: float = 0.1,
                                 rel_tol: float = 0.05, splits: int | None = None, max_boxes: int = 20000,
-                                time_limit: float = 10.0, speed_weight: float = 0.02, shares=(0.5, 0.25, 0.1),
+                                time_limit: float = 10.0, speed_weight: float = 0.02, shares=(0.25, 0.5),
                                 form: str = "centred"):
     """Certified lower bound a_b (m/s^2 for task faces, rad/s^2 for joint faces) of the braking authority (A1)
     over the region R(a_b) the barrier admits (module docstring), and a report.
@@ -913,8 +913,9 @@ def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_re
     faces: the general filter's faces (kind, task axis k or None, joint j or None, sigma, bound); kind 0
     (position) faces are used, others ignored (:func:`position_faces` builds them from a SafetySpec).
     u_max (n,) N m; scale_lo, scale_hi (p,) the scale box (> 0); eps_d (m or rad) as the filter's.
-    a_reg: the rate to verify (region R(a_reg), target a_reg); None: targets ``shares`` x the smallest best
-    candidate deceleration at 48 sampled states at rest, tried in turn until one is verified.
+    a_reg: the rate to verify (region R(a_reg), target a_reg); None: targets ``shares`` (ascending) x the
+    smallest best candidate deceleration at 48 sampled states at rest, tried in turn while verified (the
+    last verified one is returned).
     pairs: "near" (every pair of faces, one torque for both, on the part of R where both are within
     ``pair_distance`` of their bounds, verified at the single faces' a_b) or "none". rel_tol: boxes are
     refined while below the target or (1 - rel_tol) x the smallest centre value; splits: sub-boxes per scale
@@ -962,19 +963,21 @@ def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_re
         targets = [float(a_reg)]
     steps = []
     a_b = -math.inf
-    for tgt in targets:
+    for tgt in targets:  # ascending: the first (cheapest) success gives a bound, later ones raise it
         region = _Region(model, pos, tgt, eps_d)
         m, st = _branch_and_bound(ev, region, pos, singles, rel_tol, max_boxes, time.perf_counter() + time_limit,
                                   speed_weight, tgt)
         st.update({"target": tgt, "bound": m, "verified": m >= tgt})
         steps.append(st)
-        if m >= tgt:
-            a_b = tgt
+        if m < tgt:
+            a_b = max(a_b, min(m, tgt))
             break
-        a_b = max(a_b, min(m, tgt))
+        a_b = tgt
+    final = next((st for st in reversed(steps) if st["verified"]), steps[-1] if steps else None)
     report = {"single_faces": {"bound": a_b, "steps": steps,
-                               "per_face": ({_face_name(f): v for f, v in zip(pos, steps[-1]["per_face"], strict=True)}
-                                            if steps else {})}}
+                               "per_face": ({_face_name(f): v for f, v in zip(pos, final["per_face"], strict=True)}
+                                            if final else {}),
+                               "region_rate": final["target"] if final else None}}
     pair_rep = {}
     if pairs == "near" and a_b > 0.0:
         for i, j in itertools.combinations(range(len(pos)), 2):
