@@ -354,16 +354,16 @@ class RobotVectorEnv(VectorEnv):
                 f"actions: got shape {a.shape}; expected ({N}, {n}) (one row per env). Reshape it, e.g. "
                 f"np.reshape(a, ({N}, {n}))."
             )
-        a = a.astype(np.float64)
-        if not K.all_finite(a):
+        # a fresh array each step (the task kernel reads it; callers may keep theirs): the check and the clip
+        # in one compiled call (np.clip's values; np.clip's Python wrapper alone costs ~3 us)
+        out = np.empty((N, n))
+        if not K.clip_actions(a, out):
             bad = np.argwhere(~np.isfinite(a))[0]
             raise InvalidInputError(
                 f"actions: got NaN or inf at env {bad[0]}, joint {bad[1]}; expected finite values in [-1, 1]. "
                 "Check the policy output."
             )
-        # np.clip's values (finite a) with two ufunc calls in place: np.clip's Python wrapper costs ~3 us
-        np.maximum(a, -1.0, out=a)
-        return np.minimum(a, 1.0, out=a)
+        return out
 
     def _advance(self, a: np.ndarray, active: np.ndarray):
         """Run one agent step of ticks on the ``active`` envs; returns (h_min, violation ticks, saturated

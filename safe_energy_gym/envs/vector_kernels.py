@@ -52,6 +52,19 @@ def all_finite(u) -> bool:
     return True
 
 
+@njit
+def clip_actions(a, out) -> bool:
+    """out = a clipped to [-1, 1] (float64, same shape (N, n)); False (out partly written) if an entry of
+    ``a`` is not finite. One compiled call for the vector env's action check (np.clip's values)."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            x = float(a[i, j])
+            if not math.isfinite(x):
+                return False
+            out[i, j] = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+    return True
+
+
 # ---------------------------------------------------------------------------------------------------- pendulum
 #: p = [g / L, tick_dt, substeps, position (1.0) or velocity (0.0), theta_lo, theta_hi, v_max, u_max]
 PEND_NP = 8
@@ -597,7 +610,7 @@ def arm_fused_step(cfg, st, work, q, dq, m, u_ref, p, T, active, u_last, sat, vi
 
 
 __all__ = [
-    "all_finite", "arm_acc", "arm_fused_step", "arm_h", "arm_run", "arm_run_batch", "chain_acc", "chain_h", "chain_params", "chain_run",
+    "all_finite", "arm_acc", "clip_actions", "arm_fused_step", "arm_h", "arm_run", "arm_run_batch", "chain_acc", "chain_h", "chain_params", "chain_run",
     "chain_run_batch", "chain_task", "chain_task_batch", "chain_tip", "clip_torque", "pendulum_fused_step", "pendulum_h", "pendulum_run",
     "pendulum_run_batch", "pendulum_task", "pendulum_task_batch", "arm_task", "arm_task_batch", "wrap_angle",
 ]
