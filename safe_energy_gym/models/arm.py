@@ -27,7 +27,7 @@ import numpy as np
 
 from .._validate import check_nonnegative, check_positive
 from ..cbf._jit import njit
-from .interval import iv_add, iv_add_f, iv_cos, iv_mul, iv_mul_f, iv_rsub_f, iv_sin, iv_sq, iv_sub, iv_sub_f
+from .interval import iv_add, iv_cos, iv_mul, iv_mul_f, iv_rsub_f, iv_sin, iv_sq, iv_sub, iv_sub_f
 from .kernels import KIND_ARM, CompiledTerms, ModelKernels, enclosure_views, term_offsets, term_views
 
 # ---- compiled terms (P = (l, g), :mod:`.kernels` for the layouts) ----

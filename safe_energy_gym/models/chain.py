@@ -31,7 +31,15 @@ import numpy as np
 from ..cbf._jit import njit
 from ..errors import InvalidParameterError
 from .interval import iv_add, iv_add_f, iv_cos, iv_mul, iv_mul_f, iv_sin, iv_sq, iv_sub
-from .kernels import KIND_CHAIN, CompiledTerms, ModelKernels, enclosure_views, term_offsets, term_size, term_views
+from .kernels import (
+    KIND_CHAIN,
+    CompiledTerms,
+    ModelKernels,
+    enclosure_views,
+    term_offsets,
+    term_size,
+    term_views,
+)
 
 # ---- compiled terms (:mod:`.kernels` for the layouts) ----
 # P = (g, lengths l (n), mass-point distances a (n), inertias about the mass point per kg I (n),

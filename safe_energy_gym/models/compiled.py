@@ -11,6 +11,7 @@ slowly and cannot cache its caller; a branch on an int costs nothing).
     tick_terms_into_by_kind(kind, P, q, dq, out)
     enclose_into_by_kind(kind, P, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
     D0, Ds, b0, bs, p, J, jd = term_views(out, n, p, m)                            # views, no copy
+    enclose_batch_by_kind(kind, P, Q_lo, Q_hi, DQ_lo, DQ_hi, LO, HI)  # B boxes (B, n) -> rows of (B, term_size)
 
 The outputs' layouts are those of :mod:`.kernels` (every kind returns arrays of the same ndim, so one
 compiled caller serves all three). A model without ``kernel_kind`` (a user's model) has no compiled terms:
@@ -108,6 +109,14 @@ def enclose_into_by_kind(kind, P, q_lo, q_hi, dq_lo, dq_hi, lo, hi):
 
 
 @njit
+def enclose_batch_by_kind(kind, P, q_lo, q_hi, dq_lo, dq_hi, lo, hi):
+    """Row b of lo, hi (B, term_size) := the enclosure over box b of q_lo, q_hi, dq_lo, dq_hi (B, n): a loop over
+    :func:`enclose_into_by_kind` (the same compiled per-box function)."""
+    for b in range(q_lo.shape[0]):
+        enclose_into_by_kind(kind, P, q_lo[b], q_hi[b], dq_lo[b], dq_hi[b], lo[b], hi[b])
+
+
+@njit
 def energies_by_kind(kind, P, q, dq):
     """(e0 float, es (p,)): kinetic plus potential energy per unit scale, J."""
     if kind == KIND_PENDULUM:
@@ -118,7 +127,7 @@ def energies_by_kind(kind, P, q, dq):
 
 
 __all__ = [
-    "bias_by_kind", "enclose_by_kind", "enclose_into_by_kind", "enclosure_views", "energies_by_kind", "inertia_by_kind",
+    "bias_by_kind", "enclose_batch_by_kind", "enclose_by_kind", "enclose_into_by_kind", "enclosure_views", "energies_by_kind", "inertia_by_kind",
     "jacobian_by_kind", "jdot_qdot_by_kind", "point_by_kind", "term_size", "term_views", "tick_terms_by_kind",
     "tick_terms_into_by_kind",
 ]

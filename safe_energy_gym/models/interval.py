@@ -13,8 +13,9 @@ Every operation returns an interval that contains the exact result for every poi
 Floating-point rounding is covered by widening each result outward by a relative ``SLACK`` (1e-12) plus
 ``TINY`` (1e-300), which bounds the rounding error of one IEEE-754 operation (<= 2^-53 relative, or
 2^-1075 absolute when subnormal) many times over (directed rounding is not used); ``iv_cos`` / ``iv_sin``
-widen by a further 1e-15 absolute for the libm error of cos/sin (< 1 ulp). ``SLACK`` and ``TINY`` are
-compile-time constants of the compiled primitives.
+widen by a further 1e-15 absolute for the libm error of cos/sin (< 1 ulp) and return [-1, 1] for angles
+beyond 1e8 rad (where the float k pi of an extremum is no longer within 1e-8 of the true one). ``SLACK``
+and ``TINY`` are compile-time constants of the compiled primitives.
 """
 
 from __future__ import annotations
@@ -26,7 +27,11 @@ from ..cbf._jit import njit
 SLACK = 1e-12
 TINY = 1e-300
 _TRIG_ABS = 1e-15  # extra absolute widening of cos / sin (libm error)
-_TRIG_HUGE = 1e15  # |angle| beyond which cos / sin are enclosed by [-1, 1] (k pi is no longer resolved)
+# |angle| (rad) beyond which cos / sin are enclosed by [-1, 1]: below it the float k * pi of an extremum is
+# within k 1.2e-16 + ulp / 2 <= 1.2e-8 rad of the true k pi, so an extremum missed by the test moves the
+# value by <= (1.2e-8)^2 / 2 < 1e-16, inside _TRIG_ABS (Python's Interval before the compiled primitives
+# had no such bound: a 1e15 angle could miss an extremum by 0.04 rad).
+_TRIG_HUGE = 1e8
 
 
 @njit

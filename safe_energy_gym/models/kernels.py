@@ -38,7 +38,8 @@ call :mod:`.compiled`'s ``*_by_kind`` entries with ``(model.kernel_kind, model.k
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -112,6 +113,18 @@ def as_state(x, n: int, name: str) -> np.ndarray:
 
         raise InvalidParameterError(f"{name}: got shape {a.shape}; expected ({n},) (one value per joint).")
     return a
+
+
+def enclosure_from_flat(lo: np.ndarray, hi: np.ndarray, dims: tuple[int, int, int]) -> Enclosure:
+    """An :class:`.protocol.Enclosure` from flat lo, hi buffers of :func:`term_size` (``dims`` = (n, p, m),
+    ``model.term_dims``), e.g. a row of :meth:`CompiledTerms.enclose_batch` (views, no copy)."""
+    n, p, m = dims
+    o1, o2, o3, o4, o5, o6 = term_offsets(n, p, m)
+    shapes = ((0, o1, (n, n)), (o1, o2, (p, n, n)), (o2, o3, (n,)), (o3, o4, (p, n)), (o4, o5, (m,)), (o5, o6, (m, n)),
+              (o6, o6 + m, (m,)))
+    (D0, Ds, b0, bs, pt, J, jd) = [(lo[a:b].reshape(sh), hi[a:b].reshape(sh)) for a, b, sh in shapes]
+    return Enclosure(D0=D0, D=list(zip(Ds[0], Ds[1], strict=True)), b0=b0, b=list(zip(bs[0], bs[1], strict=True)),
+                     p=pt, J=J, jd=jd)
 
 
 _ENTRIES = None
@@ -194,6 +207,24 @@ class CompiledTerms:
         return self.kernels.enclose(self.kernel_params, as_state(q_lo, n, "q_lo"), as_state(q_hi, n, "q_hi"),
                                     as_state(dq_lo, n, "dq_lo"), as_state(dq_hi, n, "dq_hi"))
 
+    def enclose_batch(self, q_lo, q_hi, dq_lo, dq_hi) -> tuple[np.ndarray, np.ndarray]:
+        """Enclosures over B state boxes at once: q_lo, q_hi, dq_lo, dq_hi (B, n) -> (lo, hi), each (B, S) with
+        S = :func:`term_size` of ``term_dims``; row b is box b's enclosure in the flat layout of
+        :func:`term_offsets` (:func:`enclosure_from_flat` turns a row into an :class:`.protocol.Enclosure`)."""
+        boxes = [np.ascontiguousarray(x, dtype=np.float64) for x in (q_lo, q_hi, dq_lo, dq_hi)]
+        B = boxes[0].shape[0] if boxes[0].ndim == 2 else -1
+        if B < 0 or any(x.shape != (B, self.n) for x in boxes):
+            from ..errors import InvalidParameterError
+
+            raise InvalidParameterError(
+                f"enclose_batch: got shapes {[x.shape for x in boxes]}; expected four (B, {self.n}) arrays "
+                "(one state box per row)."
+            )
+        size = int(term_size(*self.term_dims))
+        lo, hi = np.empty((B, size)), np.empty((B, size))
+        _entries().enclose_batch_by_kind(self.kernel_kind, self.kernel_params, *boxes, lo, hi)
+        return lo, hi
+
     def enclose(self, q_lo, q_hi, dq_lo, dq_hi) -> Enclosure:
         """Rigorous enclosures over the state box (protocol, :class:`.protocol.Enclosure`): the compiled
         :meth:`enclose_arrays` as (lo, hi) pairs, lists of pairs for D and b."""
@@ -203,4 +234,4 @@ class CompiledTerms:
 
 
 __all__ = ["KIND_ARM", "KIND_CHAIN", "KIND_PENDULUM", "CompiledTerms", "ModelKernels", "as_state", "enclosure_views",
-           "term_offsets", "term_size", "term_slices", "term_views"]
+           "enclosure_from_flat", "term_offsets", "term_size", "term_slices", "term_views"]

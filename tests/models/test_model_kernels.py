@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 import pytest
+from reference_enclosures import reference_enclosure
 
 from safe_energy_gym.errors import InvalidParameterError
 from safe_energy_gym.models import Pendulum, PlanarChain, TwoLinkArm
@@ -23,10 +24,8 @@ from safe_energy_gym.models.compiled import (
     tick_terms_by_kind,
     tick_terms_into_by_kind,
 )
-from safe_energy_gym.models.kernels import term_offsets, term_size, term_views
 from safe_energy_gym.models.interval import iv_cos, iv_sin, iv_sq
-
-from reference_enclosures import reference_enclosure
+from safe_energy_gym.models.kernels import enclosure_from_flat, term_offsets, term_size, term_views
 
 MODELS = {
     "pendulum": Pendulum(),
@@ -202,6 +201,21 @@ def test_into_kernels_fill_the_documented_flat_layout_with_the_same_values(name)
         assert np.array_equal(hi, np.concatenate([a.ravel() for a in arrays[1::2]]))
 
 
+@pytest.mark.parametrize("name", ["pendulum", "arm", "chain3-rod-armature-damping", "chain4-point-damping"])
+def test_enclose_batch_rows_are_the_per_box_enclosures(name):
+    m = MODELS[name]
+    boxes = list(_boxes(m, np.random.default_rng(19), 9))
+    q_lo, q_hi, dq_lo, dq_hi = (np.array([b[i] for b in boxes]) for i in range(4))
+    lo, hi = m.enclose_batch(q_lo, q_hi, dq_lo, dq_hi)
+    assert lo.shape == hi.shape == (9, term_size(*m.term_dims))
+    for b, box in enumerate(boxes):
+        got, want = enclosure_from_flat(lo[b], hi[b], m.term_dims), m.enclose(*box)
+        for (a1, a2), (w1, w2) in zip(_flat_pairs(got), _flat_pairs(want), strict=True):
+            assert np.array_equal(a1, w1) and np.array_equal(a2, w2)
+    with pytest.raises(InvalidParameterError, match="enclose_batch: got shapes"):
+        m.enclose_batch(q_lo[:, :1] if m.n > 1 else q_lo[:, :0], q_hi, dq_lo, dq_hi)
+
+
 def test_interval_sin_cos_and_square_contain_sampled_points_and_handle_wide_and_odd_ranges():
     rng = np.random.default_rng(17)
     for i in range(400):
@@ -213,7 +227,15 @@ def test_interval_sin_cos_and_square_contain_sampled_points_and_handle_wide_and_
         for f, enc in ((np.cos, iv_cos), (np.sin, iv_sin), (np.square, iv_sq)):
             a, b = enc(lo, hi)
             assert np.all(a <= f(xs)) and np.all(f(xs) <= b), (f, lo, hi)
-    assert iv_cos(0.0, 2.0 * math.pi) == (-1.0, 1.0) and iv_sin(1e16, 1e16) == (-1.0, 1.0)
+    # large angles (below the 1e8 rad cut-off) with an extremum of the named function inside
+    for lo, has_extremum in ((1e7 * math.pi - 0.05, np.cos), ((3e7 + 0.5) * math.pi - 0.05, np.sin)):
+        for f, enc in ((np.cos, iv_cos), (np.sin, iv_sin)):
+            a, b = enc(lo, lo + 0.1)
+            xs = np.linspace(lo, lo + 0.1, 2001)
+            assert np.all(a <= f(xs)) and np.all(f(xs) <= b)
+            if f is has_extremum:
+                assert a == -1.0 or b == 1.0
+    assert iv_cos(0.0, 2.0 * math.pi) == (-1.0, 1.0) and iv_sin(2e8, 2e8) == (-1.0, 1.0)
     assert all(math.isnan(v) for v in iv_cos(math.nan, 1.0) + iv_sin(0.0, math.nan))
 
 
