@@ -174,3 +174,13 @@ def test_unbounded_joint_speeds_and_models_without_enclosures_are_rejected():
 def _arm_spec():
     return SafetySpec(TwoLinkArm(), PositionLimits((-0.05, 1.15), (0.05, 1.25)), mass_range=(0.1, 10.0),
                       tick_dt=1e-3, u_max=U_ARM)
+
+
+def test_cached_result_is_returned_for_the_same_configuration(tmp_path):
+    spec = SafetySpec(TwoLinkArm(), PositionLimits((-0.05, 1.15), (0.05, 1.25)), mass_range=(9.0, 10.0),
+                      tick_dt=1e-3, u_max=(5.0, 5.0))
+    a1, r1 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=5.0)
+    a2, r2 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=5.0)
+    assert not r1["cached"] and r2["cached"] and a1 == a2 and r2["status"] == r1["status"]
+    _a3, r3 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=6.0)
+    assert not r3["cached"]

@@ -10,7 +10,9 @@ is <= -a_b for EVERY scale vector s of the box S. This module computes
 
     a_cert <= min over x in R of  max over u in U_cand of  min over s in S of  -L(u, s; x)        (A1)
 
-rigorously, for each position face f (and for pairs of faces, one torque for both), where
+rigorously, for each position face f (and for pairs of faces, one torque for both), where (notation of
+the general filter, :mod:`.general`; task face: c = sigma J_k^T, c0 = sigma (J_dot qd)_k; joint face:
+c = sigma e_j, c0 = 0)
 
 - R = R(a_reg): the region the barrier admits at the braking rate a_reg: q in the position set (joint
   limits, task point in the task box), and for every position face g its speed v_g <= sqrt(2 a_reg
@@ -18,21 +20,34 @@ rigorously, for each position face f (and for pairs of faces, one torque for bot
   for a model with n = k (task point of n coordinates, e.g. the arm), by Cramer's rule J qd = v on each
   q-box (a box whose det J encloses 0 is split further);
 - U_cand: the torques u_max * t, t in {-1, 0, 1}^n \\ {0} (the vertices of the torque box, where each
-  fixed-s optimum lies, and the edge and face midpoints, for pairs);
-- the minimum over x is bounded by branch and bound: on each state box X, for each candidate, an upper
-  bound of max_{x in X, s in S} L(u, s; x) from the det-scaled polynomial (bernstein.py, (B1))
+  fixed-s optimum lies, and the edge and face midpoints, for pairs), and per face (and per pair, the sum
+  of the normals) the largest torque of the box along -c(x_c) at shares 1, 1/2, 1/4 (a task-space force
+  along the normal: it excites no light mode of the inertia);
+- the minimum over x is bounded by branch and bound over boxes X = Q x V (joint angles, joint speeds):
+  boxes are bisected (the widest dimension; joint speeds, rad/s, weighted by ``speed_weight`` against
+  rad, and only once the angles are narrower than 0.04 rad) while their bound is below the target (or
+  below (1 - rel_tol) x the smallest value found at box centres), until a budget ends: the minimum over
+  the leaves is a valid bound whenever it stops. A centre value below the target proves the target
+  unreachable with these candidates and stops early.
 
-      Q(s; x) = c^T adj(D(s)) (u - b(s)) + (c0 + a) det D(s) <= 0   <=>   L(u, s; x) <= -a   (det D > 0),   (A2)
+The bound on one box, ``form="centred"`` (default, :class:`_CentredEvaluator`), (A4):
+  (i) at the centre angles q0 and EVERY speed of V: b(q0, qd, s) and J_dot qd are quadratic in qd
+  (Coriolis, centrifugal, viscous; checked on the model at construction), so the Bernstein coefficients
+  (bernstein.py, (B1)-(B2)) of the det-scaled face condition
 
-  a polynomial of degree <= n in each s_i: its values at the (n + 1)^p Bernstein grid nodes of each
-  sub-box of S are enclosed over X by interval arithmetic on the model's rigorous enclosure
-  (``model.enclose``: D0, D_i, b0, b_i, J, J_dot qd over X), and so are its Bernstein coefficients
-  (midpoint transform +- |M| radius); max_k of the coefficients bounds Q from above (Bernstein's range
-  property), and det D > 0 on the sub-box is proven by the det's coefficients being > 0. Affine in a, so
-  each box gives its own largest certified a (A3); the box's value is the best candidate's. Boxes with
-  the smallest values are bisected (the widest dimension, joint speeds weighted by ``speed_weight``)
-  until the bound is within ``rel_tol`` of the best value found at box centres, or a budget ends: the
-  minimum over the leaves is a valid bound whenever it stops.
+      Q(s; x) = c^T adj(D(s)) (u - b(s)) + (c0 + a) det D(s) <= 0   <=>   L(u, s; x) <= -a   (det D > 0)   (A2)
+
+  are quadratic in qd; their monomial coefficients come exactly from the model at 1 + 4n + n(n-1)/2
+  speed points (polarization) and each coefficient's maximum over V from the monomials' exact ranges:
+  max over each scale sub-box and V of L(u, s; q0, qd) by the mediant bound max_k num_k / det_k;
+  (ii) from q0 to any q of Q at the same qd, the filter's (M4')-(M5) (:func:`.margins.capped_tick_margins`):
+  qdd(q, qd) - qdd(q0, qd) = -D(q, s)^-1 (dD qdd(q0, qd) + db) holds for one torque at any two states, with
+  the caps |qdd_j(q0, qd, u, s)| over V from (i), dD from ``model.enclose`` over Q, and db, d(J_dot qd)
+  bounded uniformly over V from the enclosures over Q at the polarization points (the quadratic
+  coefficients' points at speed 1e3 rad/s, so the speed-free part leaks in divided by 1e6).
+  ``form="interval"`` (:class:`_Evaluator`, (A3)): interval arithmetic on the enclosure over X of the grid
+  values of Q itself (looser: the adjugate's entries are enclosed independently).
+  Either way the box's value for a candidate is the largest a with (A2) on every sub-box of S.
 
 **Fixed point in a_b.** R grows with a_reg, so the certified value m(a_reg) over R(a_reg) does not
 increase with a_reg. If m(a_reg) >= a_reg, a_b = a_reg is certified; if 0 < m(a_reg) < a_reg, a_b = m(a_reg)
@@ -41,7 +56,8 @@ verifies a target a_reg (boxes are refined only while their bound is below it, s
 the true authority is cheap) or, without one, tries increasing shares of a sampled estimate.
 
 **What is proven** (assumptions: the model's enclosures are rigorous, D_i PSD, s > 0, float rounding
-covered by a relative 1e-12 per interval operation and 1e-10 on the Bernstein transform):
+covered by a relative 1e-12 per interval operation, 1e-10 on the Bernstein transform and 1e-9 on the
+float64 Bernstein coefficients at the centre, not interval-verified, as in the filter):
 - single faces: from every state of R(a_b), some torque of the box decelerates toward the face by at
   least a_b for every s in S, at the tick start state;
 - pairs (``pairs="near"``): on the part of R(a_b) where both faces are within ``pair_distance`` of
@@ -1012,12 +1028,41 @@ def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_re
     return a_b, report
 
 
-def certified_braking_authority_for_spec(spec, **kwargs):
+#: bump when the bound's computation changes: cached results of other versions are ignored
+CACHE_VERSION = 1
+
+
+def certified_braking_authority_for_spec(spec, cache_dir=None, **kwargs):
     """:func:`certified_braking_authority` for a :class:`~safe_energy_gym.cbf.spec.SafetySpec`: its model, position
-    faces (:func:`position_faces`), u_max and scale box; keyword arguments as there (e.g. ``a_reg``, ``eps_d``)."""
+    faces (:func:`position_faces`), u_max and scale box; keyword arguments as there (e.g. ``a_reg``, ``eps_d``).
+
+    cache_dir: a folder for results (JSON, one file per configuration: the model's repr, faces, u_max, scale
+    box, the keyword arguments and :data:`CACHE_VERSION`), so the branch and bound runs once per configuration;
+    None: no cache. A model whose repr names a memory address (no stable repr) is never cached."""
+    import hashlib
+    import json
+    import os
+
     box = spec.scale_box
-    return certified_braking_authority(spec.model, position_faces(spec), spec.u_max, [b[0] for b in box],
-                                       [b[1] for b in box], **kwargs)
+    faces = position_faces(spec)
+    key = None
+    if cache_dir is not None and " at 0x" not in repr(spec.model):
+        blob = json.dumps([CACHE_VERSION, type(spec.model).__name__, repr(spec.model), faces, list(spec.u_max),
+                           [list(b) for b in box], sorted((k, repr(v)) for k, v in kwargs.items())])
+        key = os.path.join(os.fspath(cache_dir), f"authority_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.json")
+        if os.path.exists(key):
+            with open(key, encoding="utf-8") as fh:
+                rep = json.load(fh)
+            rep["cached"] = True
+            return float(rep["a_b"]), rep
+    a_b, rep = certified_braking_authority(spec.model, faces, spec.u_max, [b[0] for b in box], [b[1] for b in box],
+                                           **kwargs)
+    if key is not None:
+        os.makedirs(os.path.dirname(key), exist_ok=True)
+        with open(key, "w", encoding="utf-8") as fh:
+            json.dump(rep, fh, default=float)
+    rep["cached"] = False
+    return a_b, rep
 
 
 __all__ = ["certified_braking_authority", "certified_braking_authority_for_spec", "position_faces",
