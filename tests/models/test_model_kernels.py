@@ -289,3 +289,17 @@ def test_check_model_rejects_a_tick_terms_that_disagrees_with_the_methods():
     assert check_model(TwoLinkArm()) == (2, 2, 2)
     with pytest.raises(InvalidParameterError, match="tick_terms: its jd"):
         check_model(_WrongTickTerms())
+
+
+def test_refresh_cache_stamp_touches_a_module_only_when_a_dependency_is_newer(tmp_path):
+    from safe_energy_gym.models.kernels import refresh_cache_stamp
+
+    own, dep = tmp_path / "caller.py", tmp_path / "callee.py"
+    own.write_text("x = 1\n")
+    dep.write_text("y = 2\n")
+    os.utime(own, (1_000_000, 1_000_000))
+    os.utime(dep, (2_000_000, 2_000_000))
+    assert refresh_cache_stamp(str(own), (str(dep),))  # the callee was edited after the caller's cache
+    assert own.stat().st_mtime > dep.stat().st_mtime
+    assert not refresh_cache_stamp(str(own), (str(dep),))  # up to date: left alone
+    assert not refresh_cache_stamp(str(tmp_path / "missing.py"), (str(dep),))  # unreadable: no error
