@@ -155,6 +155,22 @@ def enclosure_from_flat(lo: np.ndarray, hi: np.ndarray, dims: tuple[int, int, in
                      p=pt, J=J, jd=jd)
 
 
+def _buffer(buf, dims, name: str) -> np.ndarray:
+    """``buf`` if it is a writable C-contiguous float64 array of :func:`term_size` ``(*dims)``, else a clear error
+    (the kernels write into it without bounds checks)."""
+    size = int(term_size(*dims))
+    if not (isinstance(buf, np.ndarray) and buf.dtype == np.float64 and buf.shape == (size,)
+            and buf.flags.c_contiguous and buf.flags.writeable):
+        from ..errors import InvalidParameterError
+
+        got = f"{type(buf).__name__} {getattr(buf, 'dtype', '')} {getattr(buf, 'shape', '')}"
+        raise InvalidParameterError(
+            f"{name}: got {got}; expected a writable C-contiguous float64 array of shape ({size},) "
+            f"(np.empty(term_size(*model.term_dims)))."
+        )
+    return buf
+
+
 _ENTRIES = None
 
 
@@ -191,6 +207,21 @@ class CompiledTerms:
         ``bias_basis``, ``task_point``, ``task_jacobian``, ``task_jdot_qdot``)."""
         n = self.n
         return self.kernels.tick_terms(self.kernel_params, as_state(q, n, "q"), as_state(dq, n, "dq"))
+
+    def tick_terms_into(self, q, dq, out: np.ndarray) -> None:
+        """:meth:`tick_terms` into ``out``, a float64 buffer of :func:`term_size` ``(*term_dims)`` (flat layout
+        of :func:`term_offsets`); make it once with its views ``term_views(out, *model.term_dims)``, which then
+        show each call's values (about 0.5 us a call from Python against 3-4 us for the seven fresh arrays)."""
+        n = self.n
+        self.kernels.tick_terms_into(self.kernel_params, as_state(q, n, "q"), as_state(dq, n, "dq"),
+                                     _buffer(out, self.term_dims, "out"))
+
+    def enclose_into(self, q_lo, q_hi, dq_lo, dq_hi, lo: np.ndarray, hi: np.ndarray) -> None:
+        """:meth:`enclose_arrays` into the flat buffers ``lo``, ``hi`` (as :meth:`tick_terms_into`)."""
+        n = self.n
+        self.kernels.enclose_into(self.kernel_params, as_state(q_lo, n, "q_lo"), as_state(q_hi, n, "q_hi"),
+                                  as_state(dq_lo, n, "dq_lo"), as_state(dq_hi, n, "dq_hi"),
+                                  _buffer(lo, self.term_dims, "lo"), _buffer(hi, self.term_dims, "hi"))
 
     def inertia_basis(self, q) -> tuple[np.ndarray, list[np.ndarray]]:
         """(D0, [D_1, ..., D_p]), each (n, n), kg m^2 (per unit scale): D(q, s) = D0 + sum_i s_i D_i."""

@@ -82,6 +82,8 @@ def test_protocol_methods_keep_their_return_types_and_accept_lists(name):
     assert isinstance(V0, float) and isinstance(Vs, list) and all(isinstance(v, float) for v in Vs)
     with pytest.raises(InvalidParameterError, match=r"q: got shape \(1,\); expected"):
         m.tick_terms(q[:1], dq)
+    with pytest.raises(InvalidParameterError, match=r"out: got .* expected a writable C-contiguous float64"):
+        m.tick_terms_into(q, dq, np.empty(3))
 
 
 @pytest.mark.parametrize("name", list(MODELS))
@@ -195,8 +197,15 @@ def test_into_kernels_fill_the_documented_flat_layout_with_the_same_values(name)
         assert np.array_equal(out, flat)
         for a, b in zip(term_views(out, n, p, k), m.tick_terms(q, dq), strict=True):
             assert a.shape == b.shape and np.array_equal(a, b)
+        views = term_views(out, n, p, k)
+        m.tick_terms_into(q, dq, out)  # the method: the same buffer, views made once
+        for a, b in zip(views, m.tick_terms(q, dq), strict=True):
+            assert np.array_equal(a, b)
         enclose_into_by_kind(m.kernel_kind, m.kernel_params, q_lo, q_hi, dq_lo, dq_hi, lo, hi)
         arrays = m.enclose_arrays(q_lo, q_hi, dq_lo, dq_hi)
+        lo2, hi2 = np.empty(size), np.empty(size)
+        m.enclose_into(q_lo, q_hi, dq_lo, dq_hi, lo2, hi2)
+        assert np.array_equal(lo, lo2) and np.array_equal(hi, hi2)
         assert np.array_equal(lo, np.concatenate([a.ravel() for a in arrays[0::2]]))
         assert np.array_equal(hi, np.concatenate([a.ravel() for a in arrays[1::2]]))
 
