@@ -31,10 +31,12 @@ Optional:
   A filter uses it where present, the five methods otherwise; :func:`check_model` checks that the two agree.
 
 The bundled ``Pendulum``, ``TwoLinkArm`` and ``PlanarChain`` implement all of it from compiled kernels
-(:mod:`.kernels`), and add ``energy_basis(q, dq) -> (e0, es (p,))`` (kinetic plus potential energy per
-unit scale, J), ``enclose_arrays(q_lo, q_hi, dq_lo, dq_hi)`` (the enclosure as 14 arrays: each term of
-``tick_terms`` as lo, hi) and, for compiled callers, ``kernel_kind`` / ``kernel_params`` for the entries of
-:mod:`.compiled`. A user's class is used exactly as given: the filter calls its methods and nothing else.
+(:mod:`.kernels`, one copy of the math), and add ``energy_basis(q, dq) -> (e0, es (p,))`` (kinetic plus
+potential energy per unit scale, J), ``enclose_arrays(q_lo, q_hi, dq_lo, dq_hi)`` (the enclosure as 14
+arrays: each term of ``tick_terms`` as lo, hi), ``enclose_batch`` (B boxes at once), ``tick_terms_into`` /
+``enclose_into`` (into a caller's flat buffers, layout :func:`.kernels.term_offsets`), ``term_dims`` and, for
+compiled callers, ``kernel_kind`` / ``kernel_params`` for the entries of :mod:`.compiled`. A user's class is
+used exactly as given: the filter calls its methods and nothing else.
 """
 
 from __future__ import annotations

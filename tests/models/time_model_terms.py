@@ -19,13 +19,17 @@ import numpy as np
 
 from safe_energy_gym.cbf._jit import njit
 from safe_energy_gym.models import Pendulum, PlanarChain, TwoLinkArm
-from safe_energy_gym.models.compiled import (
-    enclose_into_by_kind,
-    energies_by_kind,
-    tick_terms_by_kind,
-    tick_terms_into_by_kind,
-)
-from safe_energy_gym.models.kernels import term_size
+
+try:  # absent before the models were compiled: then only the Python rows (the "before" figures)
+    from safe_energy_gym.models.compiled import (
+        enclose_into_by_kind,
+        energies_by_kind,
+        tick_terms_by_kind,
+        tick_terms_into_by_kind,
+    )
+    from safe_energy_gym.models.kernels import term_size
+except ImportError:
+    term_size = None
 
 BLOCK = 200
 
@@ -93,6 +97,8 @@ def main() -> None:
         for cname, fn in calls.items():
             p50, p99 = _times(fn, args.repeat)
             print(f"{name:22s} {cname:16s} {p50:8.2f} {p99:8.2f}")
+        if term_size is None:
+            continue
         size = term_size(*m.term_dims)
         out, lo, hi = np.empty(size), np.empty(size), np.empty(size)
         for which, cname in enumerate(("njit tick_terms", "njit terms_into", "njit enclose_into", "njit energies")):
