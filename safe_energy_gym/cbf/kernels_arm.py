@@ -14,8 +14,9 @@ Data layout (all float64, SI units):
 - ``st`` (:data:`ST_SIZE`,) per env (``(N, ST_SIZE)`` batched): the identified mass box (m1_lo, m1_hi,
   m2_lo, m2_hi) kg, the previous tick (q1, q2, w1, w2, u0, u1) and whether there is one, the tick
   counter of the identification schedule, and the counters not_converged, infeasible, exchange_rounds;
-- scratch ``work`` (1-D, :func:`make_work`): ``act`` (5, 7) (the active functionals: 6 mass-free pieces
-  and the bound A*), ``poly`` (2, 64, 2) (clipping buffers), ``rows`` (4 + 5 (max_exchange + 1), 3)
+- scratch ``work`` (1-D, :func:`make_work`): ``act`` (5, ACT_W) (the active functionals: 6 mass-free
+  pieces, the bound A*, the drift-margin terms, the screening constant and the first round's value; see
+  :data:`ACT_W`), ``poly`` (2, 64, 2) (clipping buffers), ``rows`` (4 + 5 (max_exchange + 1), 3)
   (torque box + cuts); :func:`work_views` unpacks it. Few arrays per call: the dispatch costs per array.
 
 Speed without changing a decision: the helpers of the tick are compiled with ``inline="always"`` (numba
@@ -85,7 +86,7 @@ def make_work(max_exchange: int) -> np.ndarray:
 
 @njit(error_model="numpy", inline="always")
 def work_views(cfg, work):
-    """(faces (4, 3), act (5, 7), poly (2, 64, 2), rows (R, 3)): views of cfg and the scratch."""
+    """(faces (4, 3), act (5, ACT_W), poly (2, 64, 2), rows (R, 3)): views of cfg and the scratch."""
     n_rows = 4 + N_ACT * (int(cfg[C_MAXEX]) + 1)
     return (cfg[C_FACES:C_FACES + 12].reshape((4, 3)), work[W_ACT:W_POLY].reshape((N_ACT, ACT_W)),
             work[W_POLY:W_ROWS].reshape((2, POLY_CAP, 2)), work[W_ROWS:W_ROWS + 3 * n_rows].reshape((n_rows, 3)))
