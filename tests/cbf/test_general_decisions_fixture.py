@@ -107,10 +107,12 @@ def _open_loop_states(rng, f, N: int) -> list:
 
 def _rk4(model, q, dq, u, s, dt: float, sub: int = 4):
     h = dt / sub
+    n = q.shape[0]
+
+    def fn(x):
+        return np.concatenate([x[n:], forward_dynamics(model, x[:n], x[n:], u, s)])
+
     for _ in range(sub):
-        def fn(x):
-            return np.concatenate([x[n:], forward_dynamics(model, x[:n], x[n:], u, s)])
-        n = q.shape[0]
         x = np.concatenate([q, dq])
         k1 = fn(x)
         k2 = fn(x + 0.5 * h * k1)
@@ -123,7 +125,7 @@ def _rk4(model, q, dq, u, s, dt: float, sub: int = 4):
 
 def _record(name: str, seed: int) -> dict:
     """Run the filter of ``name`` on its inputs (open loop, then closed-loop episodes) and record."""
-    model_name, _, _, n_open, (n_ep, ep_len) = SCENARIOS[name]
+    _, _, _, n_open, (n_ep, ep_len) = SCENARIOS[name]
     f = _build(name)
     rng = np.random.default_rng(seed)
     n = f.n

@@ -62,7 +62,6 @@ import numpy as np
 from ..._validate import check_count, check_flag, check_real
 from ...errors import InvalidParameterError
 from ..base import SafetyFilter
-from ..braking import max_face_acceleration
 from ..constraints import JointLimits, JointVelocityLimits, PositionLimits, VelocityLimit
 from ..spec import SafetySpec
 from . import kernels as _k
@@ -183,7 +182,8 @@ class GeneralSampledFilter(SafetyFilter):
         brake_samples = check_count(brake_samples, "GeneralSampledFilter.brake_samples", 8, 100000)
         seed = check_count(seed, "GeneralSampledFilter.seed", 0, 2**63 - 1)
         self.rigorous = callable(getattr(model, "enclose", None))
-        self._enclose = model.enclose if self.rigorous else (
+        arrays = getattr(model, "enclose_arrays", None)  # the bundled models' compiled enclosure, as 14 arrays
+        self._enclose = (arrays if callable(arrays) else model.enclose) if self.rigorous else (
             lambda a, b, c, d: estimated_enclosure(model, a, b, c, d))
         self.psd = bool(getattr(model, "psd_basis", False))
         tick_terms = getattr(model, "tick_terms", None)
@@ -384,17 +384,9 @@ class GeneralSampledFilter(SafetyFilter):
                                                self.dt, self.kd)
             cols = np.flatnonzero(act)
             return _entries(cols, np.ones(cols.size), data.c0[cols], thr[cols], K), ok
-        S0 = marg.accel_bound0()
-        cols, thrs = [], []
-        for col in range(len(data)):
-            c, c0, a_star, _h, k = data[col]
-            cn = float(np.linalg.norm(c))
-            thr = a_star - marg.face_drift(cn, k, c)
-            if ok and np.all(cn * S0 + abs(c0) <= thr):
-                continue
-            cols.append(col)
-            thrs.append(thr)
-        return _entries(cols, np.ones(len(cols)), data.c0[cols], thrs, K), ok
+        thr, act = marg.thresholds(data.C, data.c0, data.a_star, data.axes)
+        cols = np.flatnonzero(act)
+        return _entries(cols, np.ones(cols.size), data.c0[cols], thr[cols], K), ok
 
     def _coefficients(self, x0_terms, data: FaceData, part, cols=None):
         """Bernstein data (B2) on every sub-box of ``part`` of the det-scaled conditions of the columns
@@ -694,7 +686,7 @@ class GeneralSampledFilter(SafetyFilter):
                                                      marg.gbias, speed, self.dt, self.kd)
                 K = thr_all.shape[1]
                 for i in pos + vel:
-                    c, c0, _, _, k = data[i]
+                    c, c0, _, _, _ = data[i]
                     thr = thr_all[i]
                     face = _entries([i], [1.0], [c0], thr, K)
                     best = min(self._violation(u, coeffs, face) for u in self._brakes((D0, Ds), c))

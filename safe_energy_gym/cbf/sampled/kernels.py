@@ -180,6 +180,34 @@ def solve_small(D, c) -> np.ndarray:
     return res
 
 
+@njit(inline="always")
+def _frob(x) -> float:
+    """Frobenius (2-) norm of any array."""
+    sq = 0.0
+    for v in x.ravel():
+        sq += v * v
+    return math.sqrt(sq)
+
+
+@njit(inline="always")
+def _all_true(ok) -> bool:
+    for v in ok:
+        if not v:
+            return False
+    return True
+
+
+@njit(inline="always")
+def _vertex_dots(verts, k: int, v: int, x, y):
+    """(s_v . x, s_v . y) at vertex v of sub-box k (verts (K, V, p))."""
+    sx = 0.0
+    sy = 0.0
+    for i in range(verts.shape[2]):
+        sx += verts[k, v, i] * x[i]
+        sy += verts[k, v, i] * y[i]
+    return sx, sy
+
+
 # ---------------------------------------------------------------------------------------- margins
 @njit
 def vertex_mu0(D0, Ds, vertices, vertex_index) -> np.ndarray:
@@ -301,19 +329,13 @@ def face_data(q, dq, p, J, jd, kinds, axes, joints, sigs, bounds, dt: float, a_b
 def estimated_thresholds(C, c0, a_star, ok, abar, gbias, speed: float, dt: float, kd: float):
     """thr (F, K) of the estimated margins (GeneralSampledFilter._threshold) and ``active`` (F,): False
     where the face cannot bind (every sub-box ok and |c| abar_B + |c0| <= thr_B for every B)."""
-    F, n = C.shape
+    F = C.shape[0]
     K = abar.shape[0]
     thr = np.empty((F, K))
     active = np.empty(F, dtype=np.bool_)
-    all_ok = True
-    for b in range(K):
-        if not ok[b]:
-            all_ok = False
+    all_ok = _all_true(ok)
     for f in range(F):
-        sq = 0.0
-        for i in range(n):
-            sq += C[f, i] * C[f, i]
-        cn = math.sqrt(sq)
+        cn = _frob(C[f])
         ac0 = abs(c0[f])
         binds = not all_ok
         for b in range(K):
@@ -854,10 +876,7 @@ def estimated_solve(ur, speed: float, D0, Ds, b0, bs, C, c0, a_star, lo, hi, ver
     mu0 = vertex_mu0(D0, Ds, vertices, vertex_index)
     ok, abar, gbias = estimated_margins(b0, bs, lo, hi, mu0, u_norm, 1.25)
     thr_all, act = estimated_thresholds(C, c0, a_star, ok, abar, gbias, speed, dt, kd)
-    all_ok = True
-    for b in range(ok.shape[0]):
-        if not ok[b]:
-            all_ok = False
+    all_ok = _all_true(ok)
     cols = np.flatnonzero(act)
     E = cols.shape[0]
     n = U.shape[0]
@@ -883,3 +902,207 @@ def estimated_solve(ur, speed: float, D0, Ds, b0, bs, C, c0, a_star, lo, hi, ver
             return OK, u, True, 0, BA, Ba, Bd, det_min, cols, thr
         valid = status >= 0
     return INFEASIBLE, u, valid, (0 if all_ok else 1), BA, Ba, Bd, det_min, cols, thr
+
+
+# ---------------------------------------------------------------------------------------- rigorous margins
+@njit
+def radius(lo, hi, x0) -> np.ndarray:
+    """Entrywise radius max(|hi - x0|, |x0 - lo|) of an enclosure [lo, hi] about x0 (any shape, flat out)."""
+    a = lo.ravel()
+    b = hi.ravel()
+    x = x0.ravel()
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = max(abs(b[i] - x[i]), abs(x[i] - a[i]))
+    return out
+
+
+@njit
+def box_margin_level(mu0, verts, rD0, rD, bmag0: float, bmag, u_norm: float) -> np.ndarray:
+    """(M2) on one rung of :func:`.margins.tick_margins`: abar_B = max over B's vertices of
+    (|u_max| + |b|mag(s)) / (lambda_min(D(x0, s)) - dD(s)) (inf where that is not > 0 at some vertex), with
+    dD(s) = |rD0|_F + sum_i s_i |rD_i|_F (rD (p, n, n)), |b|mag(s) = bmag0 + sum_i s_i bmag_i."""
+    K, V, p = verts.shape
+    dD0 = _frob(rD0)
+    dDi = np.empty(p)
+    for i in range(p):
+        dDi[i] = _frob(rD[i])
+    abar = np.empty(K)
+    for k in range(K):
+        lam_min = math.inf
+        best = -math.inf
+        for v in range(V):
+            dd, bb = _vertex_dots(verts, k, v, dDi, bmag)
+            lam = mu0[k, v] - dD0 - dd
+            lam_min = min(lam_min, lam)
+            num = u_norm + bmag0 + bb
+            best = max(best, num / (lam if lam > 0.0 else 1.0))
+        abar[k] = best if lam_min > 0.0 else math.inf
+    return abar
+
+
+@njit
+def capped_setup(D0, Ds, sub_lo, sub_hi, verts):
+    """Per sub-box B of :func:`.margins.capped_tick_margins`: S_B^-1 (K, n) (S_B = diag(D(x0, s_B))^(1/2) at
+    B's geometric centre; ok False if some diagonal entry is not > 0) and lambda_min(S^-1 D(x0, s_v) S^-1) at
+    B's vertices (K, V), widened by a relative 1e-9."""
+    K, V, p = verts.shape
+    n = D0.shape[0]
+    Sinv = np.empty((K, n))
+    lam0 = np.empty((K, V))
+    D = np.empty((n, n))
+    sc = np.empty(p)
+    ok = True
+    for k in range(K):
+        for i in range(p):
+            sc[i] = math.sqrt(sub_lo[k, i] * sub_hi[k, i])
+        _inertia_at(D0, Ds, sc, D)
+        for i in range(n):
+            if not D[i, i] > 0.0:
+                ok = False
+            Sinv[k, i] = 1.0 / math.sqrt(D[i, i]) if D[i, i] > 0.0 else 0.0
+    if not ok:
+        return False, Sinv, lam0
+    for k in range(K):
+        for v in range(V):
+            _inertia_at(D0, Ds, verts[k, v], D)
+            for i in range(n):
+                for j in range(n):
+                    D[i, j] = Sinv[k, i] * D[i, j] * Sinv[k, j]
+            x = lambda_min(D)
+            lam0[k, v] = x - 1e-9 * abs(x) - 1e-300
+    return True, Sinv, lam0
+
+
+@njit
+def capped_rung(verts, idx, rD0, rD, rb0, rb, Sinv, lam0, caps):
+    """(M4') for the sub-boxes ``idx`` on one rung (radii rD0 (n, n), rD (p, n, n), rb0 (n,), rb (p, n) of
+    D and b over the rung's reachable box): tau_B = max over B's vertices of |S^-1 (R_D(s_v) caps_B +
+    r_b(s_v))|_2 / lam_v, lam_v = lambda0_v - |S^-1 R_D(s_v) S^-1|_F (inf if some lam_v <= 0)."""
+    m = idx.shape[0]
+    V, p = verts.shape[1], verts.shape[2]
+    n = rD0.shape[0]
+    tau = np.empty(m)
+    RD = np.empty((n, n))
+    w = np.empty(n)
+    for t in range(m):
+        k = idx[t]
+        lam_min = math.inf
+        best = -math.inf
+        for v in range(V):
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for q in range(p):
+                        acc += verts[k, v, q] * rD[q, i, j]
+                    RD[i, j] = rD0[i, j] + acc
+            fro = 0.0
+            for i in range(n):
+                for j in range(n):
+                    x = Sinv[k, i] * RD[i, j] * Sinv[k, j]
+                    fro += x * x
+            lam = lam0[k, v] - math.sqrt(fro)
+            lam_min = min(lam_min, lam)
+            sq = 0.0
+            for i in range(n):
+                acc = 0.0
+                for q in range(p):
+                    acc += verts[k, v, q] * rb[q, i]
+                r = 0.0
+                for j in range(n):
+                    r += RD[i, j] * caps[k, j]
+                w[i] = Sinv[k, i] * (r + (rb0[i] + acc))
+                sq += w[i] * w[i]
+            best = max(best, math.sqrt(sq) / (lam if lam > 0.0 else 1.0))
+        tau[t] = best if lam_min > 0.0 else math.inf
+    return tau
+
+
+@njit
+def rigorous_thresholds(C, c0, a_star, axes, ok, abar, t_b, t_D, dJ, djd, capped: bool, cap, tau, Sinv):
+    """thr (F, K) = A* - e_B of the rigorous margins ((M3): whole torque box; (M5), ``capped``: the scaled
+    |S^-1 c| tau term) and ``active`` (F,): False where the face cannot bind (every sub-box ok and
+    |c| |qdd(x0)|bound + |c0| <= thr_B for every B, the bound being abar or the cap)."""
+    F, n = C.shape
+    K = ok.shape[0]
+    thr = np.empty((F, K))
+    active = np.empty(F, dtype=np.bool_)
+    all_ok = _all_true(ok)
+    for f in range(F):
+        cn = _frob(C[f])
+        k = axes[f]
+        binds = not all_ok
+        for b in range(K):
+            if not ok[b]:
+                e = math.inf
+            else:
+                dc = dJ[b, k] if k >= 0 else 0.0
+                dc0 = djd[b, k] if k >= 0 else 0.0
+                if capped:
+                    ct = 0.0
+                    for i in range(n):
+                        x = Sinv[b, i] * abs(C[f, i])
+                        ct += x * x
+                    e = dc * abar[b] + math.sqrt(ct) * tau[b] + dc0
+                else:
+                    e = dc * abar[b] + cn * (t_b[b] + t_D[b] * abar[b]) + dc0
+            thr[f, b] = a_star[f] - e
+            s0 = abar[b] if not capped else (cap[b] if ok[b] else math.inf)
+            if not (cn * s0 + abs(c0[f]) <= thr[f, b]):
+                binds = True
+        active[f] = binds
+    return thr, active
+
+
+@njit
+def enclosure_radii(D0l, D0h, Dl, Dh, b0l, b0h, bl, bh, Jl, Jh, jdl, jdh, D0, Ds, b0, bs, J, jd):
+    """Radii about the tick-start values of an enclosure (14 arrays lo / hi of D0 (n, n), Ds (p, n, n),
+    b0 (n,), bs (p, n), J (k, n), jd (k,)) and their norms: (rD0, rD, rb0, rb, rjd, |rD0|_F, |rD_i|_F (p,),
+    |rb0|, |rb_i| (p,), row norms of rJ (k,), |mag b0|, |mag b_i| (p,)) (mag: max(|lo|, |hi|))."""
+    n = D0.shape[0]
+    p = Ds.shape[0]
+    k = J.shape[0]
+    rD0 = radius(D0l, D0h, D0).reshape((n, n))
+    rD = radius(Dl, Dh, Ds).reshape((p, n, n))
+    rb0 = radius(b0l, b0h, b0)
+    rb = radius(bl, bh, bs).reshape((p, n))
+    rJ = radius(Jl, Jh, J).reshape((k, n))
+    rjd = radius(jdl, jdh, jd)
+    dDi = np.empty(p)
+    dbi = np.empty(p)
+    bmag = np.empty(p)
+    for i in range(p):
+        dDi[i] = _frob(rD[i])
+        dbi[i] = _frob(rb[i])
+        sq = 0.0
+        for j in range(n):
+            x = max(abs(bl[i, j]), abs(bh[i, j]))
+            sq += x * x
+        bmag[i] = math.sqrt(sq)
+    dJ = np.empty(k)
+    for i in range(k):
+        dJ[i] = _frob(rJ[i])
+    sq = 0.0
+    for j in range(n):
+        x = max(abs(b0l[j]), abs(b0h[j]))
+        sq += x * x
+    return rD0, rD, rb0, rb, rjd, _frob(rD0), dDi, _frob(rb0), dbi, dJ, math.sqrt(sq), bmag
+
+
+@njit
+def prepare_rung(sel, verts, mu0, dD0: float, dDi, db0: float, dbi, t_b, t_D):
+    """(M3) constants of the sub-boxes ``sel`` on one rung: t_b = max_v (|db0| + s_v |db|) / lambda_v,
+    t_D = max_v (|dD0| + s_v |dD|) / lambda_v, lambda_v = mu0_v - |dD0| - s_v |dD| (inf if <= 0)."""
+    V = verts.shape[1]
+    for t in range(sel.shape[0]):
+        k = sel[t]
+        mb = -math.inf
+        mD = -math.inf
+        for v in range(V):
+            sd, sb = _vertex_dots(verts, k, v, dDi, dbi)
+            lam = mu0[k, v] - dD0 - sd
+            inv = 1.0 / lam if lam > 0.0 else math.inf
+            mb = max(mb, (db0 + sb) * inv)
+            mD = max(mD, (dD0 + sd) * inv)
+        t_b[k] = mb
+        t_D[k] = mD

@@ -47,6 +47,7 @@ import math
 import numpy as np
 
 from ...models.protocol import Enclosure
+from . import kernels as _k
 from .kernels import estimated_margins
 
 
@@ -82,16 +83,6 @@ def estimated_enclosure(model, q_lo, q_hi, dq_lo, dq_hi) -> Enclosure:
                      J=out[3 + 2 * p], jd=out[4 + 2 * p])
 
 
-def _rad(pair, x0) -> np.ndarray:
-    lo, hi = pair
-    return np.maximum(np.abs(hi - x0), np.abs(x0 - lo))
-
-
-def _mag(pair) -> np.ndarray:
-    lo, hi = pair
-    return np.maximum(np.abs(lo), np.abs(hi))
-
-
 class TickMargins:
     """Result of :func:`tick_margins`, per sub-box B of the scale box: ``ok`` (K,) (the fixed point
     converged with lambda > 0), ``abar`` (K,) (bound of |qdd| over B's reachable box, rad/s^2), ``rung`` (K,)
@@ -115,56 +106,75 @@ class TickMargins:
     def prepare(self, verts: np.ndarray, mu0_vertices: np.ndarray) -> None:
         """Per sub-box constants of (M3): t_b = max_v db(s_v) / lambda(s_v), t_D = max_v dD(s_v) / lambda(s_v)
         (affine over concave: quasi-convex, the maximum over the sub-box is at a vertex), dJ (K, k) the row
-        radii of J, djd (K, k) the radii of J_dot qd."""
+        radii of J, djd (K, k) the radii of J_dot qd (:func:`.kernels.prepare_rung`, per rung used)."""
         K = self.ok.shape[0]
         self.t_b = np.full(K, np.inf)
         self.t_D = np.full(K, np.inf)
-        k = self.radii[0]["J"].shape[0] if self.radii else self.k
+        k = self.k
         self.dJ = np.full((K, k), np.inf)
         self.djd = np.full((K, k), np.inf)
         for i, r in enumerate(self.radii):
-            sel = self.ok & (self.rung == i)
-            if not sel.any():
+            sel = np.flatnonzero(self.ok & (self.rung == i))
+            if not sel.size:
                 continue
-            dD0 = float(np.linalg.norm(r["D0"]))
-            dDi = np.linalg.norm(r["D"], axis=(1, 2))
-            db0 = float(np.linalg.norm(r["b0"]))
-            dbi = np.linalg.norm(r["b"], axis=1)
-            V = verts[sel]
-            lam_v = mu0_vertices[sel] - dD0 - V @ dDi
-            with np.errstate(divide="ignore", invalid="ignore"):
-                inv = np.where(lam_v > 0.0, 1.0 / lam_v, np.inf)
-            self.t_b[sel] = ((db0 + V @ dbi) * inv).max(axis=1)
-            self.t_D[sel] = ((dD0 + V @ dDi) * inv).max(axis=1)
-            self.dJ[sel] = np.linalg.norm(r["J"], axis=1)
+            _k.prepare_rung(sel, verts, mu0_vertices, r["dD0"], r["dDi"], r["db0"], r["dbi"], self.t_b, self.t_D)
+            self.dJ[sel] = r["dJ"]
             self.djd[sel] = r["jd"]
 
     def face_drift(self, c_norm: float, task_axis: int | None, c=None) -> np.ndarray:
         """(M3) / (M5) per sub-box: a bound on |L(x(t)) - L(x0)| over the tick for every scale of the sub-box
         and every torque of the box (``cap`` None) or every torque whose rows cap |qdd_j(0)| (capped margins,
         with the face's normal ``c`` (n,) for the scaled term |S^-1 c| tau), for a face with |c(x0)| = c_norm
-        (task_axis None: a joint face, dc = dc0 = 0)."""
-        dc = self.dJ[:, task_axis] if task_axis is not None else 0.0
-        dc0 = self.djd[:, task_axis] if task_axis is not None else 0.0
-        with np.errstate(invalid="ignore"):
-            if self.tau is not None:
-                ct = np.linalg.norm(self.Sinv * np.abs(np.asarray(c, dtype=float))[None, :], axis=1)
-                e = dc * self.abar + ct * self.tau + dc0
-            else:
-                e = dc * self.abar + c_norm * (self.t_b + self.t_D * self.abar) + dc0
-        return np.where(self.ok, e, np.inf)
+        (task_axis None: a joint face, dc = dc0 = 0) (:func:`.kernels.rigorous_thresholds` at A* = 0)."""
+        if c is None:
+            c = np.zeros(self.dJ.shape[1] if self.Sinv is None else self.Sinv.shape[1])
+            c[0] = c_norm
+        thr, _ = self.thresholds(np.asarray(c, dtype=float).reshape(1, -1), np.zeros(1), np.zeros(1),
+                                 np.array([-1 if task_axis is None else task_axis], dtype=np.int64))
+        return -thr[0]
+
+    def thresholds(self, C, c0, a_star, axes):
+        """thr (F, K) = A* - drift of the faces (C (F, n), c0 (F,), A* (F,), task axes (F,) or -1) and
+        which may bind (F,) (:func:`.kernels.rigorous_thresholds`)."""
+        K = self.ok.shape[0]
+        capped = self.tau is not None
+        none = np.zeros(K)
+        n = C.shape[1]
+        dJ = self.dJ if self.dJ is not None else np.full((K, 1), np.inf)
+        return _k.rigorous_thresholds(C, c0, a_star, axes, self.ok, self.abar,
+                                      none if capped else self.t_b, none if capped else self.t_D, dJ,
+                                      self.djd if self.djd is not None else dJ, capped,
+                                      self.cap if capped else none, self.tau if capped else none,
+                                      self.Sinv if capped else np.zeros((K, n)))
 
     def accel_bound0(self) -> np.ndarray:
         """Bound of |qdd(x0)|_2 at the tick start per sub-box (K,) (rad/s^2): the cap, or abar."""
         return self.abar if self.cap is None else np.where(self.ok, self.cap, np.inf)
 
 
+def enclosure_arrays(E) -> tuple:
+    """The 14 arrays (D0 lo, hi, Ds lo, hi, b0 lo, hi, bs lo, hi, p lo, hi, J lo, hi, jd lo, hi) of an
+    :class:`Enclosure` (or such a tuple, returned as it is)."""
+    if not isinstance(E, Enclosure):
+        return E
+    f = np.ascontiguousarray
+    return (f(E.D0[0], dtype=float), f(E.D0[1], dtype=float), f([e[0] for e in E.D], dtype=float),
+            f([e[1] for e in E.D], dtype=float), f(E.b0[0], dtype=float), f(E.b0[1], dtype=float),
+            f([e[0] for e in E.b], dtype=float), f([e[1] for e in E.b], dtype=float), f(E.p[0], dtype=float),
+            f(E.p[1], dtype=float), f(E.J[0], dtype=float), f(E.J[1], dtype=float), f(E.jd[0], dtype=float),
+            f(E.jd[1], dtype=float))
+
+
 def _radii(E, x0_terms) -> dict:
-    """Entrywise radii of an enclosure about the tick-start values (dict of :class:`TickMargins`)."""
-    D0, Ds, b0, bs, J, jd = x0_terms
-    return {"D0": _rad(E.D0, D0), "D": np.array([_rad(e, v) for e, v in zip(E.D, Ds, strict=True)]),
-            "b0": _rad(E.b0, b0), "b": np.array([_rad(e, v) for e, v in zip(E.b, bs, strict=True)]),
-            "J": _rad(E.J, J), "jd": _rad(E.jd, jd)}
+    """Entrywise radii of an enclosure (an :class:`Enclosure` or its 14 arrays) about the tick-start values
+    and their norms (dict, :func:`.kernels.enclosure_radii`)."""
+    a = enclosure_arrays(E)
+    f = np.ascontiguousarray
+    D0, Ds, b0, bs, J, jd = (f(x, dtype=float) for x in x0_terms)
+    out = _k.enclosure_radii(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[10], a[11], a[12], a[13],
+                             D0, Ds, b0, bs, J.reshape(-1, D0.shape[0]), jd.reshape(-1))
+    keys = ("D0", "D", "b0", "b", "jd", "dD0", "dDi", "db0", "dbi", "dJ", "bmag0", "bmag")
+    return dict(zip(keys, out, strict=True))
 
 
 def _vertices(sub_lo, sub_hi) -> np.ndarray:
@@ -193,9 +203,11 @@ def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, caps, dt: float, encl
     ``grow`` x |caps_B|_2, moved up until Qbar_B <= a_B (then its trajectory stays in X(a_B) for the whole
     tick) or lam fails. ``ok``: converged. Returns a :class:`TickMargins` with ``cap``, ``tau``, ``Sinv`` set."""
     D0, Ds, _b0, _bs, J, _jd = x0_terms
+    D0 = np.ascontiguousarray(D0, dtype=float)
+    Ds = np.ascontiguousarray(Ds, dtype=float)
     K = sub_lo.shape[0]
     k = int(np.asarray(J).shape[0])
-    caps = np.asarray(caps, dtype=float)
+    caps = np.ascontiguousarray(caps, dtype=float)
     cap2 = np.linalg.norm(caps, axis=1)
     verts = _vertices(sub_lo, sub_hi)  # (K, V, p)
     out = TickMargins(K, k)
@@ -203,17 +215,12 @@ def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, caps, dt: float, encl
     out.tau = np.full(K, np.inf)
     out.dJ = np.full((K, k), np.inf)
     out.djd = np.full((K, k), np.inf)
-    sc = np.sqrt(sub_lo * sub_hi)
-    Dc = D0 + np.tensordot(sc, Ds, axes=(1, 0))  # (K, n, n)
-    diag = np.diagonal(Dc, axis1=1, axis2=2)
-    if not (np.all(np.isfinite(caps)) and np.all(diag > 0.0)):
+    if not np.all(np.isfinite(caps)):
         return out
-    Sinv = 1.0 / np.sqrt(diag)  # (K, n)
+    good, Sinv, lam0 = _k.capped_setup(D0, Ds, sub_lo, sub_hi, verts)
+    if not good:
+        return out
     out.Sinv = Sinv
-    Dv = D0 + np.einsum("kvp,pij->kvij", verts, Ds)  # (K, V, n, n)
-    Dt = Sinv[:, None, :, None] * Dv * Sinv[:, None, None, :]
-    lam0 = np.linalg.eigvalsh(Dt)[..., 0]
-    lam0 = lam0 - 1e-9 * np.abs(lam0) - 1e-300
     smax = Sinv.max(axis=1)
     adq = np.abs(dq0)
     base = max(float(cap2.min()), 1e-6) * grow
@@ -231,15 +238,7 @@ def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, caps, dt: float, encl
                 cache[r] = _radii(enclose(q0 - dqr, q0 + dqr, dq0 - a * dt, dq0 + a * dt), x0_terms)
             rad = cache[r]
             idx = np.flatnonzero(sel)
-            V = verts[idx]  # (m, V, p)
-            RD = rad["D0"] + np.einsum("mvp,pij->mvij", V, rad["D"])
-            rb = rad["b0"] + np.einsum("mvp,pi->mvi", V, rad["b"])
-            Si = Sinv[idx]
-            Rt = Si[:, None, :, None] * RD * Si[:, None, None, :]
-            lam = lam0[idx] - np.sqrt((Rt * Rt).sum(axis=(2, 3)))
-            w = Si[:, None, :] * (np.einsum("mvij,mj->mvi", RD, caps[idx]) + rb)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                tau = np.where(lam.min(axis=1) > 0.0, (np.linalg.norm(w, axis=2) / np.where(lam > 0.0, lam, 1.0)).max(axis=1), np.inf)
+            tau = _k.capped_rung(verts, idx, rad["D0"], rad["D"], rad["b0"], rad["b"], Sinv, lam0, caps)
             qbar = cap2[idx] + tau * smax[idx]
             fit = np.isfinite(qbar) & (qbar <= a)
             dead = ~np.isfinite(qbar)
@@ -247,7 +246,7 @@ def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, caps, dt: float, encl
             out.ok[f_idx] = True
             out.abar[f_idx] = qbar[fit]
             out.tau[f_idx] = tau[fit]
-            out.dJ[f_idx] = np.linalg.norm(rad["J"], axis=1)
+            out.dJ[f_idx] = rad["dJ"]
             out.djd[f_idx] = rad["jd"]
             todo[idx[fit | dead]] = False
             g = idx[~fit & ~dead]
@@ -268,7 +267,8 @@ def tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, u_norm: float,
     (one enclosure per rung): B takes the first rung a with abar_B <= a, and then the trajectory cannot
     leave X(a) within the tick for any s in B (a priori bound).
 
-    x0_terms: (D0, Ds, b0, bs, J, jd) at x0; enclose(q_lo, q_hi, dq_lo, dq_hi) -> Enclosure.
+    x0_terms: (D0, Ds, b0, bs, J, jd) at x0; enclose(q_lo, q_hi, dq_lo, dq_hi) -> Enclosure (or its 14 arrays,
+    :func:`enclosure_arrays`; the per-rung math is compiled: :func:`.kernels.box_margin_level`).
     """
     _D0, _Ds, b0, bs, J, _jd = x0_terms
     K = sub_lo.shape[0]
@@ -290,16 +290,8 @@ def tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, mu0_vertices, u_norm: float,
             break
         dv = a * dt
         dqr = adq * dt + 0.5 * a * dt * dt
-        E = enclose(q0 - dqr, q0 + dqr, dq0 - dv, dq0 + dv)
-        rad = _radii(E, x0_terms)
-        dD0 = float(np.linalg.norm(rad["D0"]))
-        dDi = np.linalg.norm(rad["D"], axis=(1, 2))
-        bmag0 = float(np.linalg.norm(_mag(E.b0)))
-        bmag = np.array([np.linalg.norm(_mag(e)) for e in E.b])
-        lam_v = mu0_vertices - dD0 - verts @ dDi  # (K, 2^p)
-        num_v = u_norm + bmag0 + verts @ bmag
-        with np.errstate(divide="ignore", invalid="ignore"):
-            abar = np.where(lam_v.min(axis=1) > 0.0, (num_v / np.where(lam_v > 0.0, lam_v, 1.0)).max(axis=1), np.inf)
+        rad = _radii(enclose(q0 - dqr, q0 + dqr, dq0 - dv, dq0 + dv), x0_terms)
+        abar = _k.box_margin_level(mu0_vertices, verts, rad["D0"], rad["D"], rad["bmag0"], rad["bmag"], u_norm)
         good = todo & (abar <= a)
         if good.any():
             out.ok[good] = True
