@@ -44,10 +44,24 @@ def _scales(p: int = 2):
 
 @pytest.fixture(scope="module")
 def arm_result():
+    """Single faces verified at A_VERIFY; the pairs: a box corner (x upper + y upper) and opposite faces."""
     model, faces = _arm_faces()
-    a_b, rep = A.certified_braking_authority(model, faces, U_ARM, SCALE_LO, SCALE_HI, a_reg=A_VERIFY, pairs="near",
-                                             pair_distance=0.03, time_limit=20.0)
+    a_b, rep = A.certified_braking_authority(model, faces, U_ARM, SCALE_LO, SCALE_HI, a_reg=A_VERIFY,
+                                             pairs=[(0, 2), (0, 1)], pair_distance=0.03, time_limit=20.0)
     return model, faces, a_b, rep
+
+
+def _speed(model, face, q, dq) -> float:
+    """Speed toward a task face, m/s."""
+    _, k, _j, sg, _bound = face
+    return sg * float(np.asarray(model.task_jacobian(q))[k] @ dq)
+
+
+def _barrier(model, face, q, dq, a_b: float, eps_d: float = 1e-4) -> float:
+    """h_s = d - eps_d - v_+^2 / (2 a_b) of a task face at (q, dq)."""
+    _, k, _j, sg, bound = face
+    d = sg * (bound - float(model.task_point(q)[k]))
+    return d - eps_d - max(_speed(model, face, q, dq), 0.0) ** 2 / (2.0 * a_b)
 
 
 def _face_decel(model, face, u, q, dq, s) -> float:
@@ -85,10 +99,11 @@ def test_pair_bound_is_below_the_sampled_deceleration_of_one_torque_for_both(arm
     st = rep["pairs"][corner]
     assert st["verified"] and not st["empty"]
     opposite = f"{A._face_name(faces[0])} + {A._face_name(faces[1])}"
-    assert rep["pairs"][opposite]["empty"]  # both x faces within 0.03 m of a 0.1 m wide box: impossible
-    q, dq = A.sample_region(model, faces, a_b, 60, seed=5)
-    near = [i for i in range(q.shape[0]) if all(
-        f[3] * (f[4] - model.task_point(q[i])[f[1]]) <= 0.03 for f in (faces[0], faces[2]))]
+    assert rep["pairs"][opposite]["empty"]  # both x faces approached at once: impossible
+    q, dq = A.sample_region(model, faces, a_b, 100, seed=5)
+    near = [i for i in range(q.shape[0]) if all(_barrier(model, f, q[i], dq[i], a_b) <= 0.03 for f in (faces[0], faces[2]))
+            and all(_speed(model, f, q[i], dq[i]) > 0.0 for f in (faces[0], faces[2]))]
+    assert len(near) >= 5
     sampled = A.sampled_braking_authority(model, [faces[0], faces[2]], U_ARM, q[near], dq[near], _scales())
     assert st["bound"] <= sampled.min() + TOL
 

@@ -60,10 +60,10 @@ covered by a relative 1e-12 per interval operation, 1e-10 on the Bernstein trans
 float64 Bernstein coefficients at the centre, not interval-verified, as in the filter):
 - single faces: from every state of R(a_b), some torque of the box decelerates toward the face by at
   least a_b for every s in S, at the tick start state;
-- pairs (``pairs="near"``): on the part of R(a_b) where both faces are within ``pair_distance`` of
-  their bounds (a box corner, a joint limit with a task face, two joint limits), ONE torque decelerates
-  toward both by at least a_b for every s. Pairs whose near set is empty (opposite faces of one axis)
-  are reported as such.
+- pairs (``pairs="near"``): on the part of R(a_b) where both faces are approached (v > 0) and their
+  barriers are nearly tight, h_s <= ``pair_distance`` for both (a box corner approached diagonally, a joint limit with a task face,
+  two joint limits: where both may demand braking at once), ONE torque decelerates toward both by at
+  least a_b for every s. Pairs whose near set is empty (opposite faces of one axis) are reported as such.
 
 **What is not proven here**: how much L changes during the tick (the filter's within-tick margin e, a
 separate condition: the filter needs a_b <= a_cert - e for its brake, which is why it should use a share
@@ -667,8 +667,10 @@ class _Region:
             vm = self.vmax(d[1])
             if speeds:
                 keep &= v[0] <= vm
-            if f in self.near:
-                keep &= d[0] <= self.near_dist
+            if f in self.near and speeds:  # the barrier near tight: h_s = d - eps_d - v_+^2 / (2 a_reg) <= near_h
+                vp = np.maximum(v[1], 0.0)
+                h_lo = d[0] - self.eps_d - (vp * vp / (2.0 * self.a_reg) if self.a_reg > 0.0 else np.where(vp > 0.0, np.inf, 0.0))
+                keep &= (h_lo <= self.near_dist) & (v[1] > 0.0)  # and approached (only then braking is demanded)
             if f[1] is not None:
                 if f[3] > 0:
                     vhi[:, f[1]] = np.minimum(vhi[:, f[1]], vm)
@@ -711,7 +713,7 @@ class _Region:
             v = sg * (float(J[k] @ dq) if k is not None else dq[j])
             if d < 0.0 or v > math.sqrt(2.0 * self.a_reg * max(d - self.eps_d, 0.0)):
                 return False
-            if f in self.near and d > self.near_dist:
+            if f in self.near and (v <= 0.0 or d - self.eps_d - v * v / (2.0 * self.a_reg) > self.near_dist):
                 return False
         return True
 
@@ -932,8 +934,9 @@ def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_re
     a_reg: the rate to verify (region R(a_reg), target a_reg); None: targets ``shares`` (ascending) x the
     smallest best candidate deceleration at 48 sampled states at rest, tried in turn while verified (the
     last verified one is returned).
-    pairs: "near" (every pair of faces, one torque for both, on the part of R where both are within
-    ``pair_distance`` of their bounds, verified at the single faces' a_b) or "none". rel_tol: boxes are
+    pairs: "near" (every pair of faces, one torque for both, on the part of R where both faces are approached
+    and their barriers have h_s <= ``pair_distance`` (m or rad), verified at the single faces' a_b), "none",
+    or a list of (i, j) index pairs into the position faces (those pairs only). rel_tol: boxes are
     refined while below the target or (1 - rel_tol) x the smallest centre value; splits: sub-boxes per scale
     (None: 4 for p <= 2, else 2); max_boxes, time_limit (s): budget per branch and bound (an exhausted budget
     still gives a valid, looser bound, reported); speed_weight: joint-speed widths (rad/s) count this much
@@ -952,8 +955,13 @@ def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_re
             f"certified_braking_authority: got a {type(model).__name__} without enclose(q_lo, q_hi, dq_lo, dq_hi); "
             "expected a model with rigorous enclosures (robot-model protocol, optional part). Add enclose() "
             "(safe_energy_gym.models.interval helps) or use the filter's sampled estimate.")
-    if pairs not in ("near", "none"):
-        raise InvalidParameterError(f"certified_braking_authority.pairs: got {pairs!r}; expected 'near' or 'none'.")
+    if isinstance(pairs, str):
+        if pairs not in ("near", "none"):
+            raise InvalidParameterError(
+                f"certified_braking_authority.pairs: got {pairs!r}; expected 'near', 'none' or a list of (i, j) indices "
+                "of position faces.")
+    else:
+        pairs = [tuple(int(v) for v in pr) for pr in pairs]
     scale_lo = np.asarray(scale_lo, dtype=float)
     scale_hi = np.asarray(scale_hi, dtype=float)
     if scale_lo.shape != (int(model.n_params),) or np.any(scale_lo <= 0.0) or np.any(scale_hi < scale_lo):
@@ -995,10 +1003,16 @@ def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_re
                                             if final else {}),
                                "region_rate": final["target"] if final else None}}
     pair_rep = {}
-    if pairs == "near" and a_b > 0.0:
-        for i, j in itertools.combinations(range(len(pos)), 2):
+    if pairs != "none" and a_b > 0.0:
+        todo = itertools.combinations(range(len(pos)), 2) if pairs == "near" else pairs
+        for i, j in todo:
             fi, fj = pos[i], pos[j]
             name = f"{_face_name(fi)} + {_face_name(fj)}"
+            if fi[1] == fj[1] and fi[2] == fj[2] and fi[3] == -fj[3]:  # opposite faces: v_f = -v_g
+                pair_rep[name] = {"bound": math.inf, "empty": True, "verified": True, "leaves": 0, "boxes_enclosed": 0,
+                                  "budget_exhausted": False, "best_centre_value": math.inf,
+                                  "why": "opposite faces of one axis: never both approached (v_f = -v_g)"}
+                continue
             region = _Region(model, pos, a_b, eps_d, near=(fi, fj), near_dist=pair_distance)
             m, st = _branch_and_bound(ev, region, pos, [(i, j)], rel_tol, max_boxes,
                                       time.perf_counter() + time_limit, speed_weight, a_b)
@@ -1019,8 +1033,9 @@ def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_re
         report["status"] = "not certified within the budget"
     report["best_centre_value"] = centre
     report["covered"] = ("single position faces over R(a_b)" + (
-        f"; every pair of position faces on the part of R(a_b) where both are within {pair_distance:g} (m or rad) "
-        "of their bounds (one torque for both)" if pairs == "near" else ""))
+        f"; every pair of position faces on the part of R(a_b) where both are approached with h_s <= "
+        f"{pair_distance:g} (m or rad; one torque for both)" + ("" if pairs == "near" else f" for the pairs {pairs}")
+        if pairs != "none" else ""))
     report["not_covered"] = ("the change of L within a tick (the filter's drift margin); triples of faces; the "
                              "one-tick condition of the faces a brake does not brake (the opposite face within one "
                              "tick); velocity faces")
