@@ -113,13 +113,14 @@ class VectorStepInfos(list):
 class _StepRows:
     """One step's batched ``infos`` and what the adapter adds to each env's dict (the running episode tallies
     with ``setdefault``, then ``TimeLimit.truncated = False``: a step where no episode ended), split into the
-    per-env dicts once, on first use (:meth:`build`), or read one key of one env (:meth:`lookup`)."""
+    per-env dicts once, on first use (:meth:`build`), or read one key for every env (:meth:`column`)."""
 
-    __slots__ = ("infos", "num_envs", "rows", "tallies")
+    __slots__ = ("columns", "infos", "num_envs", "rows", "tallies")
 
     def __init__(self, infos: dict[str, Any], num_envs: int, tallies: list[tuple]) -> None:
         self.infos, self.num_envs, self.tallies = infos, num_envs, tallies
         self.rows: list[dict[str, Any]] | None = None
+        self.columns: dict[str, list | None] = {}  # (info_column of each key looked up so far)
 
     def build(self) -> list[dict[str, Any]]:
         if self.rows is None:
@@ -131,22 +132,23 @@ class _StepRows:
             self.rows = rows
         return self.rows
 
-    def lookup(self, i: int, key: Any) -> tuple[bool, Any] | None:
-        """``(True, value)`` / ``(False, None)``: env ``i``'s dict holds ``key`` (with that value) / does not;
-        None where only building the dict tells (a nested dict or an n-D row)."""
-        if key == "TimeLimit.truncated":
-            return True, False
-        extra = key in EPISODE_INFO_KEYS
-        column = info_column(self.infos, key, self.num_envs, _ABSENT) if isinstance(key, str) else None
-        if column is None:
+    def column(self, key: Any) -> list | None:
+        """What each env's dict holds for ``key`` (:data:`_ABSENT` where it has none), cached; None where only
+        building the dicts tells (a nested dict or an n-D row, a key that is not a str)."""
+        if not isinstance(key, str):
             return None
-        value = column[i]
-        if value is _ABSENT:
-            return (True, self.tallies[i][EPISODE_INFO_KEYS.index(key)]) if extra else (False, None)
-        return True, value
+        if key == "TimeLimit.truncated":
+            column = [False] * self.num_envs
+        else:
+            column = info_column(self.infos, key, self.num_envs, _ABSENT)
+            if column is not None and key in EPISODE_INFO_KEYS:  # the adapter's setdefault of its own tallies
+                j = EPISODE_INFO_KEYS.index(key)
+                column = [t[j] if v is _ABSENT else v for v, t in zip(column, self.tallies)]
+        self.columns[key] = column
+        return column
 
 
-#: marks an absent entry in :meth:`_StepRows.lookup`
+#: marks an absent entry in :meth:`_StepRows.column`
 _ABSENT = object()
 
 
@@ -187,10 +189,14 @@ class _LazyInfo(_Info):
         return self
 
     def get(self, key: Any, default: Any = None) -> Any:
-        found = self._rows.lookup(self._i, key)
-        if found is None:
+        rows = self._rows
+        column = rows.columns.get(key, _ABSENT) if type(key) is str else None
+        if column is _ABSENT:
+            column = rows.column(key)
+        if column is None:
             return dict.get(self._fill(), key, default)
-        return found[1] if found[0] else default
+        value = column[self._i]
+        return default if value is _ABSENT else value
 
     # every other read or write fills the dict first (pickling and copying too: _Info's dict(self) reads keys())
     __getitem__ = _filling("__getitem__")
