@@ -76,17 +76,37 @@ class BernsteinGrid:
         return bernstein_transform(flat, self.M, K, self.p, bool(absolute)).reshape((K * self.G,) + tail)
 
 
+def _edges(lo, hi, k: int) -> np.ndarray:
+    """Geometric cut points of every scale (p, k + 1)."""
+    return np.array([np.geomspace(a, b, k + 1) if b > a else np.array([a] * (k + 1))
+                     for a, b in zip(lo.tolist(), hi.tolist(), strict=True)])
+
+
+_GRID_INDEX: dict = {}
+
+
+def _grid_index(k: int, p: int) -> tuple[np.ndarray, np.ndarray]:
+    """(sub-box multi-indices (k^p, p) in C order, flat vertex indices of each sub-box's 2^p corners
+    (k^p, 2^p) in the ((k + 1)^p,) vertex grid), cached per (k, p)."""
+    out = _GRID_INDEX.get((k, p))
+    if out is None:
+        subs = np.array(list(itertools.product(range(k), repeat=p)), dtype=np.int64).reshape(-1, p)
+        corners = np.array(list(itertools.product(range(2), repeat=p)), dtype=np.int64).reshape(-1, p)
+        multi = subs[:, None, :] + corners[None, :, :]  # (K, 2^p, p)
+        flat = np.ravel_multi_index(tuple(multi[..., i] for i in range(p)), (k + 1,) * p)
+        out = _GRID_INDEX[(k, p)] = (subs, flat)
+    return out
+
+
 def split_box(lo, hi, k: int) -> tuple[np.ndarray, np.ndarray]:
     """The box [lo, hi] (p,) cut into k pieces per scale, geometrically (k^p sub-boxes, each (p,))."""
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
     p = lo.shape[0]
-    edges = [np.geomspace(a, b, k + 1) if b > a else np.array([a] * (k + 1)) for a, b in zip(lo, hi, strict=True)]
-    los, his = [], []
-    for idx in itertools.product(range(k), repeat=p):
-        los.append([edges[i][j] for i, j in enumerate(idx)])
-        his.append([edges[i][j + 1] for i, j in enumerate(idx)])
-    return np.array(los), np.array(his)
+    edges = _edges(lo, hi, k)
+    subs, _ = _grid_index(k, p)
+    axis = np.arange(p)
+    return edges[axis, subs], edges[axis, subs + 1]
 
 
 class ScalePartition:
@@ -95,19 +115,16 @@ class ScalePartition:
 
     def __init__(self, lo, hi, k: int) -> None:
         self.k = k
-        self.lo, self.hi = split_box(lo, hi, k)
         lo = np.asarray(lo, dtype=float)
         hi = np.asarray(hi, dtype=float)
-        self.edges = [np.geomspace(a, b, k + 1) if b > a else np.array([a] * (k + 1)) for a, b in zip(lo, hi, strict=True)]
         p = lo.shape[0]
+        edges = _edges(lo, hi, k)
+        self.edges = list(edges)
+        subs, self.vertex_index = _grid_index(k, p)  # (K, 2^p)
+        axis = np.arange(p)
+        self.lo, self.hi = edges[axis, subs], edges[axis, subs + 1]
         grid = np.meshgrid(*self.edges, indexing="ij")
         self.vertices = np.stack([g.ravel() for g in grid], axis=1)  # ((k+1)^p, p)
-        corners = list(itertools.product(range(2), repeat=p))
-        idx = []
-        for sub in itertools.product(range(k), repeat=p):
-            idx.append([np.ravel_multi_index(tuple(a + b for a, b in zip(sub, cr, strict=True)), (k + 1,) * p)
-                        for cr in corners])
-        self.vertex_index = np.array(idx)  # (K, 2^p)
         self.K = self.lo.shape[0]
 
     def mu0(self, D0, Ds) -> np.ndarray:
