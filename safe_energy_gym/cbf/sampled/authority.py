@@ -568,7 +568,7 @@ class _CentredEvaluator(_Evaluator):
                 caps = qcap[:, :, ci] * (1.0 + 1e-9) + 1e-12
                 with np.errstate(over="ignore", invalid="ignore"):
                     marg = capped_tick_margins(q0, dq0, terms, self.sub_lo, self.sub_hi, caps, 0.0,
-                                               lambda *_a, _e=Es: _e, grow=64.0)
+                                               lambda *_a, _e=Es: _e, grow=64.0, ladder=1e12)
                 if not marg.ok.all():
                     continue
                 for fi in range(F):
@@ -744,7 +744,7 @@ def _group_values(a, groups) -> np.ndarray:
     return np.min([a[list(g)].min(axis=0).max(axis=0) for g in groups], axis=0)
 
 
-def _evaluate(ev: _Evaluator, region: _Region, face_list, groups, kids):
+def _evaluate(ev: _Evaluator, region: _Region, face_list, groups, kids, target: float | None = None):
     """Evaluate new boxes: (open nodes [(value, qlo, qhi, dlo, dhi, known)], best centre value, boxes enclosed)."""
     model = region.model
     out = []
@@ -796,7 +796,8 @@ def _evaluate(ev: _Evaluator, region: _Region, face_list, groups, kids):
                 out.append((float(vals[m]), qlo[i], qhi[i], dlo[i], dhi[i], True, per_face[:, m]))
             cq = 0.5 * (sub.qlo + sub.qhi)
             cd = 0.5 * (dlo[keep] + dhi[keep])
-            inside = [m for m in range(cq.shape[0]) if region.contains_point(cq[m], cd[m])]
+            inside = [m for m in range(cq.shape[0]) if (target is None or vals[m] < target)
+                      and region.contains_point(cq[m], cd[m])]  # verifying: only where the box fails
             if inside:
                 ins = np.array(inside)
                 pb = _Boxes(model, cq[ins], cq[ins], cd[ins], cd[ins])
@@ -810,7 +811,7 @@ def _branch_and_bound(ev: _Evaluator, region: _Region, face_list, groups, rel_to
     for all of them): (bound, stats). Anytime: the minimum over the open leaves is valid when it stops."""
     n = region.n
     root = (region.qlo0.copy(), region.qhi0.copy(), np.zeros(n), np.zeros(n), False)
-    nodes, best_pt, evaluated = _evaluate(ev, region, face_list, groups, [root])
+    nodes, best_pt, evaluated = _evaluate(ev, region, face_list, groups, [root], target)
     exhausted = False
     while nodes:
         thresh = best_pt * (1.0 - rel_tol) if math.isfinite(best_pt) else math.inf
@@ -828,7 +829,7 @@ def _branch_and_bound(ev: _Evaluator, region: _Region, face_list, groups, rel_to
         chosen = set(todo)
         kids = [kid for i in todo for kid in _split(nodes[i], n, region.q_eval, speed_weight)]
         nodes = [node for i, node in enumerate(nodes) if i not in chosen]
-        new, bp, cnt = _evaluate(ev, region, face_list, groups, kids)
+        new, bp, cnt = _evaluate(ev, region, face_list, groups, kids, target)
         nodes += new
         best_pt = min(best_pt, bp)
         evaluated += cnt
