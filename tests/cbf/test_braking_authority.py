@@ -29,6 +29,7 @@ U_ARM = (1000.0, 1000.0)
 
 
 def _arm_faces(half: float = 0.05):
+    """The arm in a task box of side 2 half (m) centred at (0, 1.2) m: (model, position faces)."""
     spec = SafetySpec(TwoLinkArm(), PositionLimits((-half, 1.2 - half), (half, 1.2 + half)), mass_range=(0.1, 10.0),
                       tick_dt=1e-3, u_max=U_ARM)
     return spec.model, A.position_faces(spec)
@@ -134,7 +135,7 @@ def test_box_enclosure_is_below_the_deceleration_at_sampled_points_of_the_box(fo
 
 
 def test_too_little_torque_against_gravity_is_reported_as_no_braking_authority():
-    model, faces = _arm_faces()
+    model, faces = _arm_faces(half=0.4)  # the ArmReach-v0 box: 5 N m against about 100 N m of gravity at 10 kg
     a_b, rep = A.certified_braking_authority(model, faces, (5.0, 5.0), [9.0, 9.0], [10.0, 10.0], pairs="none",
                                              time_limit=5.0)
     assert a_b <= 0.0
@@ -192,7 +193,7 @@ def _arm_spec():
 
 
 def test_cached_result_is_returned_for_the_same_configuration(tmp_path):
-    spec = SafetySpec(TwoLinkArm(), PositionLimits((-0.05, 1.15), (0.05, 1.25)), mass_range=(9.0, 10.0),
+    spec = SafetySpec(TwoLinkArm(), PositionLimits((-0.4, 0.8), (0.4, 1.6)), mass_range=(9.0, 10.0),
                       tick_dt=1e-3, u_max=(5.0, 5.0))
     a1, r1 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=5.0)
     a2, r2 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=5.0)
