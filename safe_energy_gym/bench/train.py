@@ -18,8 +18,8 @@ else the recipe's ``n_steps``, >= 10 chunks of >= 2048 steps, >= 20480 steps per
 ``..._unfiltered``, and the ratios ``native_filtered_over_dummy_unfiltered`` (the issue's target: >= 1.0),
 ``native_filtered_over_native_unfiltered``, ``dummy_filtered_over_dummy_unfiltered``,
 ``native_over_dummy_filtered`` (each also in process CPU time, ``..._cpu``, and as the median over the chunks
-of the ratio of neighbouring chunks, ``..._p50``, which load that changes during the run hits less, and as the
-ratio of the learners' fastest chunks, ``..._best``). A cell
+of the ratio of neighbouring chunks, ``..._p50`` and ``..._cpu_p50``, which load that changes during the run
+hits less, and as the ratio of the learners' fastest chunks, ``..._best``). A cell
 whose vector env cannot be built (e.g. an id without a native vector env) is left out with a warning.
 """
 
@@ -59,7 +59,7 @@ def _time_alternating(learners: dict, chunks: int, chunk: int,
                       per_chunk: dict | None = None) -> tuple[dict, dict, dict]:
     """Warm up each learner (one untimed rollout + update), then ``chunks`` chunks of ``chunk`` steps each,
     in an order that reverses every chunk; returns (wall s, process CPU s, steps) per learner key
-    (``per_chunk``: filled with each learner's list of (wall s, steps) per chunk)."""
+    (``per_chunk``: filled with each learner's list of (wall s, steps, process CPU s) per chunk)."""
     for _, _, model, _, callbacks in learners.values():
         model.learn(total_timesteps=1, callback=callbacks, progress_bar=False)
     wall = dict.fromkeys(learners, 0.0)
@@ -74,12 +74,12 @@ def _time_alternating(learners: dict, chunks: int, chunk: int,
             start = model.num_timesteps
             t0, c0 = time.perf_counter(), time.process_time()
             model.learn(total_timesteps=chunk, callback=callbacks, reset_num_timesteps=False, progress_bar=False)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
             wall[key] += dt
-            cpu[key] += time.process_time() - c0
+            cpu[key] += dc
             steps[key] += model.num_timesteps - start
             if per_chunk is not None:
-                per_chunk[key].append((dt, model.num_timesteps - start))
+                per_chunk[key].append((dt, model.num_timesteps - start, dc))
     for _, env, _, _, _ in learners.values():
         env.close()
     return wall, cpu, steps
@@ -180,12 +180,13 @@ def _run_vec(quick: bool, n: int, name: str, env: str) -> list[dict]:
             recs.append({"name": f"{base}/{rname}", "value": sps[a] / sps[b], "unit": "x", "context": ctx + what})
             recs.append({"name": f"{base}/{rname}_cpu", "value": cps[a] / cps[b], "unit": "x",
                          "context": ctx + what + "; in process CPU time (less sensitive to other load)"})
-            rounds = sorted((sa / ta) / (sb / tb) for (ta, sa), (tb, sb) in zip(per_chunk[a], per_chunk[b]))
-            recs.append({"name": f"{base}/{rname}_p50", "value": statistics.median(rounds), "unit": "x",
-                         "context": ctx + what + f"; median over the {len(rounds)} chunks of the per-chunk ratio "
-                         f"(min {rounds[0]:.3f}, max {rounds[-1]:.3f}): neighbouring chunks, less sensitive to "
-                         "load that changes during the run"})
-            best_a, best_b = (max(s_ / t_ for t_, s_ in per_chunk[k]) for k in (a, b))
+            for suffix, col, how in (("_p50", 0, ""), ("_cpu_p50", 2, " in process CPU time")):
+                rounds = sorted((ca[1] / ca[col]) / (cb[1] / cb[col]) for ca, cb in zip(per_chunk[a], per_chunk[b]))
+                recs.append({"name": f"{base}/{rname}{suffix}", "value": statistics.median(rounds), "unit": "x",
+                             "context": ctx + what + f"; median over the {len(rounds)} chunks of the per-chunk "
+                             f"ratio{how} (min {rounds[0]:.3f}, max {rounds[-1]:.3f}): neighbouring chunks, less "
+                             "sensitive to load that changes during the run"})
+            best_a, best_b = (max(c[1] / c[0] for c in per_chunk[k]) for k in (a, b))
             recs.append({"name": f"{base}/{rname}_best", "value": best_a / best_b, "unit": "x",
                          "context": ctx + what + "; steps/s of each learner's fastest chunk (other load only "
                          "slows a chunk down: the least disturbed chunks compared)"})
