@@ -470,13 +470,13 @@ class GeneralSampledFilter(SafetyFilter):
                 part.vertex_index, self.grid.nodes, self.grid.M, self.grid.sub_index(part.K), self.U, self.u_norm,
                 self.dt, self.kd)
             self.margin_failures += fail
+            if code != _k.INFEASIBLE:  # the coefficients and entries serve only the fallback
+                return ("free" if code == _k.FREE else "ok"), u, None, None
             ent = (cols, np.ones(cols.size), data.c0[cols], thr)
-            if code == _k.FREE:
-                return "free", None, None, ent
             pos = np.full(len(data) + self.n, -1, dtype=np.int64)
             pos[cols] = np.arange(cols.size)
             coeffs = (BA, Ba, Bd, self.grid.sub_index(part.K), det_min, pos)
-            return ("ok" if code == _k.OK else "infeasible"), (u if valid else None), coeffs, ent
+            return "infeasible", (u if valid else None), coeffs, ent
         marg = self._margins(qa, dqa, terms, part)
         active, ok = self._active(data, marg, speed)
         if not active[0].size and ok:

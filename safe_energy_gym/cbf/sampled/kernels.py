@@ -97,30 +97,24 @@ def adjugate_det(D, C, out) -> float:
         for e in range(E):
             out[0, e] = C[0, e]
         return D[0, 0]
-    if n == 2:
+    if n <= 3:
+        adj = np.empty((n, n))
+        det = adjugate(D, adj)
         for e in range(E):
-            out[0, e] = D[1, 1] * C[0, e] - D[0, 1] * C[1, e]
-            out[1, e] = -D[1, 0] * C[0, e] + D[0, 0] * C[1, e]
-        return D[0, 0] * D[1, 1] - D[0, 1] * D[1, 0]
-    if n == 3:
-        a00, a01, a02 = D[0, 0], D[0, 1], D[0, 2]
-        a10, a11, a12 = D[1, 0], D[1, 1], D[1, 2]
-        a20, a21, a22 = D[2, 0], D[2, 1], D[2, 2]
-        c00 = a11 * a22 - a12 * a21
-        c01 = a12 * a20 - a10 * a22
-        c02 = a10 * a21 - a11 * a20
-        c10 = a02 * a21 - a01 * a22
-        c11 = a00 * a22 - a02 * a20
-        c12 = a01 * a20 - a00 * a21
-        c20 = a01 * a12 - a02 * a11
-        c21 = a02 * a10 - a00 * a12
-        c22 = a00 * a11 - a01 * a10
-        for e in range(E):  # adj = cofactor matrix transposed
-            x, y, z = C[0, e], C[1, e], C[2, e]
-            out[0, e] = c00 * x + c10 * y + c20 * z
-            out[1, e] = c01 * x + c11 * y + c21 * z
-            out[2, e] = c02 * x + c12 * y + c22 * z
-        return a00 * c00 + a01 * c01 + a02 * c02
+            for i in range(n):
+                v = 0.0
+                for j in range(n):
+                    v += adj[i, j] * C[j, e]
+                out[i, e] = v
+        return det
+    return _lu_adjugate_det(D, C, out)
+
+
+@njit
+def _lu_adjugate_det(D, C, out) -> float:
+    """out = det D x D^-1 C by an LU factorisation with partial pivoting; returns det D (any n)."""
+    n = D.shape[0]
+    E = C.shape[1]
     lu = D.copy()
     perm = np.arange(n)
     det = 1.0
@@ -163,6 +157,36 @@ def adjugate_det(D, C, out) -> float:
         for i in range(n):
             out[i, e] *= det
     return det
+
+
+@njit(inline="always")
+def adjugate(D, out) -> float:
+    """out = adj(D) (n, n); returns det D (explicit cofactors for n <= 3, else by LU)."""
+    n = D.shape[0]
+    if n == 2:
+        out[0, 0] = D[1, 1]
+        out[0, 1] = -D[0, 1]
+        out[1, 0] = -D[1, 0]
+        out[1, 1] = D[0, 0]
+        return D[0, 0] * D[1, 1] - D[0, 1] * D[1, 0]
+    if n == 3:
+        a00, a01, a02 = D[0, 0], D[0, 1], D[0, 2]
+        a10, a11, a12 = D[1, 0], D[1, 1], D[1, 2]
+        a20, a21, a22 = D[2, 0], D[2, 1], D[2, 2]
+        c00 = a11 * a22 - a12 * a21
+        c01 = a12 * a20 - a10 * a22
+        c02 = a10 * a21 - a11 * a20
+        out[0, 0] = c00
+        out[0, 1] = a02 * a21 - a01 * a22
+        out[0, 2] = a01 * a12 - a02 * a11
+        out[1, 0] = c01
+        out[1, 1] = a00 * a22 - a02 * a20
+        out[1, 2] = a02 * a10 - a00 * a12
+        out[2, 0] = c02
+        out[2, 1] = a01 * a20 - a00 * a21
+        out[2, 2] = a00 * a11 - a01 * a10
+        return a00 * c00 + a01 * c01 + a02 * c02
+    return _lu_adjugate_det(D, np.eye(n), out)
 
 
 @njit
@@ -403,7 +427,6 @@ def face_coefficients_packed(nodes, M, D0, Ds, b0, bs, C, lo, hi):
     s = np.empty(p)
     D = np.empty((n, n))
     A = np.empty((n, n))
-    eye = np.eye(n)
     b = np.empty(n)
     det_min = math.inf
     for k in range(K):
@@ -416,7 +439,7 @@ def face_coefficients_packed(nodes, M, D0, Ds, b0, bs, C, lo, hi):
                 for j in range(p):
                     v += s[j] * bs[j, i]
                 b[i] = b0[i] + v
-            det = adjugate_det(D, eye, A)
+            det = adjugate(D, A)
             det_min = min(det_min, det)
             r = k * G + g
             for i in range(n):
