@@ -24,6 +24,9 @@ TOL = 1e-6
 FACTOR = 8.0
 #: the rate verified on the small arm configuration (m/s^2); its sampled minimum is about 60 m/s^2
 A_VERIFY = 10.0
+#: the branch and bound's budget in boxes (deterministic; the time limit is only a safety net, never reached)
+MAX_BOXES = 4000
+BIG_TIME = 600.0
 SCALE_LO, SCALE_HI = np.array([0.1, 0.1]), np.array([10.0, 10.0])
 U_ARM = (1000.0, 1000.0)
 
@@ -48,7 +51,7 @@ def arm_result():
     """Single faces verified at A_VERIFY; the pairs: a box corner (x upper + y upper) and opposite faces."""
     model, faces = _arm_faces()
     a_b, rep = A.certified_braking_authority(model, faces, U_ARM, SCALE_LO, SCALE_HI, a_reg=A_VERIFY,
-                                             pairs=[(0, 2), (0, 1)], pair_distance=0.03, time_limit=20.0)
+                                             pairs=[(0, 2), (0, 1)], pair_distance=0.03, time_limit=BIG_TIME, max_boxes=MAX_BOXES)
     return model, faces, a_b, rep
 
 
@@ -137,7 +140,7 @@ def test_box_enclosure_is_below_the_deceleration_at_sampled_points_of_the_box(fo
 def test_too_little_torque_against_gravity_is_reported_as_no_braking_authority():
     model, faces = _arm_faces(half=0.4)  # the ArmReach-v0 box: 5 N m against about 100 N m of gravity at 10 kg
     a_b, rep = A.certified_braking_authority(model, faces, (5.0, 5.0), [9.0, 9.0], [10.0, 10.0], pairs="none",
-                                             time_limit=5.0)
+                                             time_limit=BIG_TIME, max_boxes=MAX_BOXES)
     assert a_b <= 0.0
     assert rep["status"] == "no braking authority"
 
@@ -145,12 +148,12 @@ def test_too_little_torque_against_gravity_is_reported_as_no_braking_authority()
 def test_verifying_a_rate_above_the_authority_fails_and_below_it_succeeds(arm_result):
     model, faces, a_b, _rep = arm_result
     ok, rep_ok = A.certified_braking_authority(model, faces, U_ARM, SCALE_LO, SCALE_HI, a_reg=0.5 * a_b, pairs="none",
-                                               time_limit=10.0)
+                                               time_limit=BIG_TIME, max_boxes=MAX_BOXES)
     assert ok == 0.5 * a_b and rep_ok["status"] == "certified"
     q, dq = A.sample_region(model, faces, 1.0, 20, seed=8)
     sampled = min(A.sampled_braking_authority(model, [f], U_ARM, q, dq, _scales()).min() for f in faces)
     bad, rep_bad = A.certified_braking_authority(model, faces, U_ARM, SCALE_LO, SCALE_HI, a_reg=4.0 * sampled,
-                                                 pairs="none", time_limit=5.0)
+                                                 pairs="none", time_limit=BIG_TIME, max_boxes=MAX_BOXES)
     assert bad < 4.0 * sampled and rep_bad["status"] != "certified"
 
 
@@ -161,7 +164,7 @@ def test_joint_limit_faces_of_a_chain_get_a_certified_bound_below_sampling():
                       u_max=(200.0, 100.0))
     faces = A.position_faces(spec)
     a_b, rep = A.certified_braking_authority(chain, faces, spec.u_max, [0.5, 0.5], [2.0, 2.0], a_reg=100.0,
-                                             pairs="none", time_limit=15.0)
+                                             pairs="none", time_limit=BIG_TIME, max_boxes=MAX_BOXES)
     assert rep["status"] == "certified" and a_b > 0.0
     q, dq = A.sample_region(chain, faces, a_b, 25, seed=9)
     g = np.geomspace(0.5, 2.0, 3)
@@ -195,8 +198,8 @@ def _arm_spec():
 def test_cached_result_is_returned_for_the_same_configuration(tmp_path):
     spec = SafetySpec(TwoLinkArm(), PositionLimits((-0.4, 0.8), (0.4, 1.6)), mass_range=(9.0, 10.0),
                       tick_dt=1e-3, u_max=(5.0, 5.0))
-    a1, r1 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=5.0)
-    a2, r2 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=5.0)
+    a1, r1 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=BIG_TIME, max_boxes=MAX_BOXES)
+    a2, r2 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=BIG_TIME, max_boxes=MAX_BOXES)
     assert not r1["cached"] and r2["cached"] and a1 == a2 and r2["status"] == r1["status"]
-    _a3, r3 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=6.0)
+    _a3, r3 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=BIG_TIME, max_boxes=MAX_BOXES + 1)
     assert not r3["cached"]
