@@ -49,6 +49,13 @@ treats faces one at a time; so ``guarantee["certified_config"]`` is False and re
 safe set until the next tick for every s in the box (assumptions: the plant follows the model under
 zero-order hold; D_i PSD and s >= 0; the enclosures are rigorous).
 
+**Compiled.** The per-tick math is in :mod:`.kernels` (numba, ``SAFE_ENERGY_GYM_JIT=0``: the same functions
+as plain Python): the tick terms come from the model (one ``tick_terms`` call where the model has it, else its
+protocol functions), then with ``margins="estimated"`` one compiled call per scale partition
+(:func:`.kernels.estimated_solve`) and, on an infeasible tick, one for the fallback; the rigorous margins keep
+their fixed-point loops in Python around the model's ``enclose`` (compiled rung math). The decisions equal
+those of the numpy code this replaced on a recorded fixture (tests/cbf/test_general_decisions_fixture.py).
+
 Identification (``identify``, default on where the model has ``potential_basis``): the energy balance of
 each tick narrows the scale box (:meth:`GeneralSampledFilter._identify`); off, the box is never narrowed.
 """
