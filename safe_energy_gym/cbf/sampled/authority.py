@@ -22,7 +22,8 @@ c = sigma e_j, c0 = 0)
 - U_cand: the torques u_max * t, t in {-1, 0, 1}^n \\ {0} (the vertices of the torque box, where each
   fixed-s optimum lies, and the edge and face midpoints, for pairs), and per face (and per pair, the sum
   of the normals) the largest torque of the box along -c(x_c) at shares 1, 1/2, 1/4 (a task-space force
-  along the normal: it excites no light mode of the inertia);
+  along the normal: it excites no light mode of the inertia); for a pair, also the LP torque that
+  maximizes the smaller deceleration of the two faces at the box centre (from the Bernstein rows there);
 - the minimum over x is bounded by branch and bound over boxes X = Q x V (joint angles, joint speeds):
   boxes are bisected (the widest dimension; joint speeds, rad/s, weighted by ``speed_weight`` against
   rad, and only once the angles are narrower than 0.04 rad) while their bound is below the target (or
@@ -519,6 +520,11 @@ class _CentredEvaluator(_Evaluator):
                 if nz.any():
                     t = float(np.min(self.U[nz] / np.abs(cm[nz])))
                     cands += [-share * t * cm for share in (1.0, 0.5, 0.25)]
+            for g in groups:  # a pair: the torque of the LP max t s.t. every Bernstein row of both faces at the
+                if len(g) > 1:  # centre state gives L <= -t (the best robust torque there, up to the rows' slack)
+                    u_lp = _lp_brake(self.U, BA, Bam, Bd, c0m, mons, 0.5 * (dlo + dhi), list(g))
+                    if u_lp is not None:
+                        cands.append(u_lp)
             Uc = np.array(cands)
             self.last_candidates.append(Uc)
             if Cc is None:
@@ -579,6 +585,26 @@ class _CentredEvaluator(_Evaluator):
         if not results:
             return np.full((F, 1, 0), -np.inf)
         return np.concatenate(results, axis=2)
+
+
+def _lp_brake(U, BA, Bam, Bd, c0m, mons, dq0, cols):
+    """argmax over the torque box of min over the Bernstein rows of the faces ``cols`` at the state (q0, dq0) of
+    -L (an LP in (u, t), scipy HiGHS); None if it fails. Only a candidate: its bound is then proven like any other."""
+    from scipy.optimize import linprog
+
+    mono, _ = _monomial_ranges(mons, dq0, dq0)
+    Ba = np.tensordot(mono, np.array(Bam), axes=(0, 0))  # (R, F + n)
+    c0 = c0m @ mono  # (F + n,)
+    A_ub, b_ub = [], []
+    for f in cols:
+        A_ub.append(np.hstack([BA[:, :, f] / Bd[:, None], np.ones((Bd.shape[0], 1))]))
+        b_ub.append(Ba[:, f] / Bd - c0[f])
+    n = U.shape[0]
+    res = linprog(np.concatenate([np.zeros(n), [-1.0]]), A_ub=np.vstack(A_ub), b_ub=np.concatenate(b_ub),
+                  bounds=[(-u, u) for u in U] + [(None, None)], method="highs")
+    if res.status != 0 or not np.all(np.isfinite(res.x)):
+        return None
+    return np.clip(res.x[:n], -U, U)
 
 
 def _radius(pair, x0) -> np.ndarray:
