@@ -160,19 +160,20 @@ class SafetyTally:
             self._h_min_run = min(self._h_min_run, h_min)
 
     def _flush(self) -> None:
-        """Count the pending steps: those whose read values are numeric 1-D arrays of one entry per env (with
-        boolean masks) in one numpy pass, any other one by :meth:`update_vector` (or its per-env dicts)."""
+        """Count the pending steps: in one numpy pass where every value read is a numeric 1-D array of one entry
+        per env (with boolean masks) and every step has the same number of envs (:func:`_count_steps`), else
+        step by step (:meth:`update_vector`, or the per-env dicts)."""
         if not self._pending:
             return
         pending, self._pending = self._pending, []
-        batch = _ColumnBatch()
-        slow = [step for step in pending if not batch.add(*step)]
-        counted = batch.counts()
-        if counted is None:
-            slow = pending
-        else:
-            self._add(*counted)
-        for infos, n, ended in slow:
+        n = pending[0][1]
+        counted = _count_steps([p[0] for p in pending], n) if all(p[1] == n for p in pending) else None
+        if counted is not None:
+            d, h_min = counted
+            d["episodes"] = sum(p[2] for p in pending)
+            self._add(d, h_min)
+            return
+        for infos, n, ended in pending:
             if not self.update_vector(infos, n):
                 self.update(split_vector_infos(infos, n))
             self._add({"episodes": ended}, math.inf)
@@ -210,113 +211,70 @@ class SafetyTally:
         }
 
 
-class _ColumnBatch:
-    """The values :class:`SafetyTally` reads, gathered over many steps of batched infos and counted at once
-    (:meth:`counts`: the same counts as :meth:`SafetyTally.update_vector` step by step)."""
-
-    #: (key, sub) read, in the order of :meth:`counts`
-    KEYS = (("cost", None), ("violation_ticks", None), ("h_min", None), ("safety", "intervened"),
-            ("safety", "fallbacks"), ("safety", "uncertified_ticks"), ("safety", "certified"))
-    #: entries the per-step path reads with int()
-    INTS = frozenset((1, 4, 5))
-
-    def __init__(self) -> None:
-        self.values: list[list[np.ndarray]] = [[] for _ in self.KEYS]
-        self.masks: list[list[np.ndarray | None]] = [[] for _ in self.KEYS]  # each value's own "_key" mask
-        self.outer: list[np.ndarray | None] = []  # each step's info["_safety"] (where it has info["safety"])
-        self.env_steps = 0
-        self.episodes = 0
-
-    def add(self, infos: dict[str, Any], n: int, ended: int) -> bool:
-        """Gather one step (``n`` envs, ``ended`` episodes ended); False (nothing gathered) where a read value or
-        its mask is not a 1-D numpy array of ``n`` entries (dtypes are checked by :meth:`counts`), or where the
-        step has ``info["safety"]`` but not every one of its read entries."""
-        shape = (n,)
-        got = []
-        for k, name in _TOP_KEYS:
-            value = infos.get(name, _NONE)
-            if value is _NONE:  # absent: its default, which counts nothing
-                continue
-            mask = infos.get("_" + name)
-            if type(value) is not np.ndarray or value.shape != shape or (
-                    mask is not None and (type(mask) is not np.ndarray or mask.shape != shape)):
-                return False
-            got.append((k, value, mask))
-        safety = infos.get("safety", _NONE)
-        if safety is not _NONE:
-            outer = infos.get("_safety")
-            if type(safety) is not dict or (outer is not None and (type(outer) is not np.ndarray
-                                                                    or outer.shape != shape)):
-                return False
-            for k, name in _SAFETY_KEYS:
-                value = safety.get(name, _NONE)
-                mask = safety.get("_" + name)
-                if type(value) is not np.ndarray or value.shape != shape or (
-                        mask is not None and (type(mask) is not np.ndarray or mask.shape != shape)):
-                    return False  # (an absent entry too: the per-step path counts such a step)
-                got.append((k, value, mask))
-            self.outer.append(outer)
-        for k, value, mask in got:
-            self.values[k].append(value)
-            self.masks[k].append(mask)
-        self.env_steps += n
-        self.episodes += ended
-        return True
-
-    def counts(self) -> tuple[dict[str, int], float] | None:
-        """(counts by :attr:`SafetyTally.TOTAL_KEYS`, minimum h) of the gathered steps; None where a value is
-        not numeric (bool, int, float; a count finite) or a mask not boolean: count those steps one by one."""
-        outer = _join_masks(self.outer)
-        if outer is False:
-            return None
-        present = []
-        for k, (values, masks) in enumerate(zip(self.values, self.masks)):
-            if not values:
-                present.append(np.zeros(0))
-                continue
-            v = np.concatenate(values)
-            if v.dtype.kind not in "biuf" or (k in self.INTS and v.dtype.kind == "f" and not np.isfinite(v).all()):
-                return None  # (int() of a non-finite count raises in the per-step path)
-            m = _join_masks(masks)
-            if m is False:
-                return None
-            if k >= len(_TOP_KEYS) and outer is not None:
-                m = outer if m is None else m & outer
-            present.append(v if m is None else v[m])
-        cost, ticks, hs, intervened, fallbacks, uncertified, certified = present
-        h_min = math.inf
-        if hs.size:
-            h = float(np.fmin.reduce(hs))  # (NaN never lowers the minimum, as in the per-step path)
-            if h < h_min:
-                h_min = h
-        d = {
-            "steps": self.env_steps,
-            "violations": int(np.count_nonzero(cost > 0)),
-            "violation_ticks": int(ticks.astype(np.int64).sum()),
-            "interventions": int(np.count_nonzero(intervened)),
-            "fallbacks": int(fallbacks.astype(np.int64).sum()),
-            "uncertified_ticks": int(uncertified.astype(np.int64).sum()),
-            "uncertified_steps": int(np.count_nonzero(certified == 0)),
-            "episodes": self.episodes,
-        }
-        return d, h_min
-
-
-#: marks an absent entry
-_NONE = object()
-#: (index in _ColumnBatch.KEYS, name) of the top-level entries and of info["safety"]'s
-_TOP_KEYS = ((0, "cost"), (1, "violation_ticks"), (2, "h_min"))
-_SAFETY_KEYS = ((3, "intervened"), (4, "fallbacks"), (5, "uncertified_ticks"), (6, "certified"))
-
-
-def _join_masks(masks: list[np.ndarray | None]) -> np.ndarray | bool | None:
-    """The masks of the gathered steps end to end (all True for a step without one); None where no step has
-    one; False where one is not boolean."""
-    if all(m is None for m in masks):
+def _count_steps(steps: list[dict[str, Any]], n: int) -> tuple[dict[str, int], float] | None:
+    """(counts by :attr:`SafetyTally.TOTAL_KEYS` but ``episodes``, minimum h) of the batched infos ``steps`` of
+    ``n`` envs each, all at once: the same counts as :meth:`SafetyTally.update_vector` step by step. None where
+    a value read or its mask is not a 1-D numpy array of ``n`` entries, a value not numeric (bool, int, float;
+    a count finite) or a mask not boolean."""
+    shape = (n,)
+    ones = np.ones(n, dtype=bool)
+    safeties = [(info["safety"], info.get("_safety")) for info in steps if "safety" in info]
+    if not all(type(sf) is dict for sf, _ in safeties) or not _all_columns([o for _, o in safeties], shape, True):
         return None
-    n = next(m for m in masks if m is not None).shape[0]
-    joined = np.concatenate([np.ones(n, dtype=bool) if m is None else m for m in masks])
-    return joined if joined.dtype.kind == "b" else False
+    present = []
+    for k, (key, sub) in enumerate(_BATCH_KEYS):
+        if sub is None:  # (an absent entry counts nothing: its default)
+            got = [(info[key], info.get("_" + key), None) for info in steps if key in info]
+        else:
+            got = [(sf[sub], sf.get("_" + sub), outer) for sf, outer in safeties if sub in sf]
+        if not got:
+            present.append(np.zeros(0))
+            continue
+        values = [g[0] for g in got]
+        masks = [g[1] for g in got]
+        outers = [g[2] for g in got]
+        if not _all_columns(values, shape, False) or not _all_columns(masks, shape, True):
+            return None
+        v = np.concatenate(values)
+        if v.dtype.kind not in "biuf" or (k in _INT_KEYS and v.dtype.kind == "f" and not np.isfinite(v).all()):
+            return None  # (int() of a non-finite count raises in the per-step path)
+        mask = None
+        for ms in (masks, outers):
+            if any(m is not None for m in ms):
+                m = np.concatenate([ones if m is None else m for m in ms])
+                if m.dtype.kind != "b":
+                    return None
+                mask = m if mask is None else mask & m
+        present.append(v if mask is None else v[mask])
+    cost, ticks, hs, intervened, fallbacks, uncertified, certified = present
+    h_min = math.inf
+    if hs.size:
+        h = float(np.fmin.reduce(hs))  # (NaN never lowers the minimum, as in the per-step path)
+        if h < h_min:
+            h_min = h
+    d = {
+        "steps": n * len(steps),
+        "violations": int(np.count_nonzero(cost > 0)),
+        "violation_ticks": int(ticks.astype(np.int64).sum()),
+        "interventions": int(np.count_nonzero(intervened)),
+        "fallbacks": int(fallbacks.astype(np.int64).sum()),
+        "uncertified_ticks": int(uncertified.astype(np.int64).sum()),
+        "uncertified_steps": int(np.count_nonzero(certified == 0)),
+    }
+    return d, h_min
+
+
+#: (key, sub) of the values :func:`_count_steps` reads, and the indices of those the per-step path reads with int()
+_BATCH_KEYS = (("cost", None), ("violation_ticks", None), ("h_min", None), ("safety", "intervened"),
+               ("safety", "fallbacks"), ("safety", "uncertified_ticks"), ("safety", "certified"))
+_INT_KEYS = frozenset((1, 4, 5))
+
+
+def _all_columns(xs: list, shape: tuple[int], none_ok: bool) -> bool:
+    """Every entry of ``xs`` is a numpy array of ``shape`` (or None, with ``none_ok``)."""
+    if none_ok:
+        xs = [x for x in xs if x is not None]
+    return set(map(type, xs)) <= {np.ndarray} and all(x.shape == shape for x in xs)
 
 
 def make_callbacks(tally: SafetyTally, checkpoint: Callable[[], object] | None = None,

@@ -137,6 +137,7 @@ class _StepRows:
         building the dicts tells (a nested dict or an n-D row, a key that is not a str)."""
         if not isinstance(key, str):
             return None
+        column: list | None
         if key == "TimeLimit.truncated":
             column = [False] * self.num_envs
         else:
@@ -157,6 +158,8 @@ class _Info(dict):
     as a ``dict``)."""
 
     __slots__ = ("_i", "_rows")
+    _rows: _StepRows | None
+    _i: int
 
     def __reduce_ex__(self, protocol: Any) -> Any:
         return (dict, (dict(self),))
@@ -184,13 +187,15 @@ class _LazyInfo(_Info):
 
     def _fill(self) -> _Info:
         rows, self._rows = self._rows, None
+        assert rows is not None  # (a filled info is an _Info: this method is no longer its own)
         dict.update(self, rows.build()[self._i])
-        self.__class__ = _Info
+        self.__class__ = _Info  # type: ignore[assignment]  # (same layout: the filled dict from now on)
         return self
 
     def get(self, key: Any, default: Any = None) -> Any:
         rows = self._rows
-        column = rows.columns.get(key, _ABSENT) if type(key) is str else None
+        assert rows is not None
+        column: Any = rows.columns.get(key, _ABSENT) if type(key) is str else None
         if column is _ABSENT:
             column = rows.column(key)
         if column is None:
