@@ -227,6 +227,36 @@ def test_compiled_filter_replays_the_recorded_decisions(name):
         np.testing.assert_allclose(f.s_hi, rec["s_hi"][t], rtol=RTOL, err_msg=where)
 
 
+def test_plain_python_kernels_take_the_same_decisions():
+    """SAFE_ENERGY_GYM_JIT=0 runs the kernels as plain Python: the first 60 recorded ticks of the arm with
+    estimated margins (12 of them infeasible: the fallback) replayed in a fresh process."""
+    import subprocess
+    import sys
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    code = (
+        "import sys, numpy as np\n"
+        f"sys.path[:0] = [{here!r}, {os.path.dirname(here)!r}]\n"
+        "import test_general_decisions_fixture as T\n"
+        "from safe_energy_gym.cbf import _jit\n"
+        "assert _jit.DISABLED\n"
+        "data = np.load(T.DATA)\n"
+        "rec = {k.split('/', 1)[1]: data[k] for k in data.files if k.startswith('arm-est-noid/')}\n"
+        "f = T._build('arm-est-noid')\n"
+        "np.testing.assert_allclose(f.a_b, rec['a_b'], rtol=T.RTOL)\n"
+        "for t in range(60):\n"
+        "    if rec['reset'][t]:\n"
+        "        f.reset()\n"
+        "    u = f.filter_tick(rec['q'][t].tolist(), rec['dq'][t].tolist(), rec['u_ref'][t].tolist())\n"
+        "    np.testing.assert_allclose(u, rec['u'][t], rtol=T.RTOL, atol=T.RTOL * float(f.U.max()), err_msg=str(t))\n"
+        "    assert T._counters(f) == rec['counters'][t].tolist(), t\n"
+        "assert rec['counters'][59][1] > 0\n"
+    )
+    env = dict(os.environ, SAFE_ENERGY_GYM_JIT="0")
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+
+
 def test_the_recorded_ticks_cover_infeasible_identified_and_closed_loop_ticks():
     data = _load()
     total = {"arm": 0, "chain-rod": 0, "chain-point": 0}
