@@ -8,8 +8,8 @@ The default filter per model (``filter.default.<model>.p50`` / ``.p99``): the di
 calls of the mean time per call, so p99 shows the slow ticks (OSQP-free closed form, identification off on
 random states). The batched default filter (``filter.default.<model>.batch-N<N>.per-env-tick``): one
 ``make_batch_filter("sampled", spec, N).filter_batch`` call over N envs divided by N (the registered compiled
-kernel where there is one, else N scalar filters in turn), p50 and p99 over repeats, at N = 1, 64, 1024 (or
-``n_envs``). Import and first-call (compile or cache load) times of the pendulum's compiled filter are
+kernel where there is one, else N scalar filters in turn), p50, p99 and min over repeats, at N = 1, 64, 1024
+(or ``n_envs``). Import and first-call (compile or cache load) times of the pendulum's compiled filter are
 measured in a fresh interpreter (``filter.default.pendulum.import_s`` / ``.first_call_s``).
 """
 
@@ -347,6 +347,10 @@ def _default_filter_records(quick: bool, sizes) -> list[dict]:
                 for pct in (50, 99):
                     out.append({"name": f"filter.default.{model}.batch-N{N}.per-env-tick.p{pct}",
                                 "value": float(np.percentile(ts, pct)), "unit": "us/env-tick", "context": ctx})
+                # the fastest repeat: on a shared machine a call of milliseconds (N = 1024 arms) is often
+                # preempted, which inflates even the median; the minimum is the cost of the work itself
+                out.append({"name": f"filter.default.{model}.batch-N{N}.per-env-tick.min", "value": float(min(ts)),
+                            "unit": "us/env-tick", "context": ctx + "; the fastest repeat (robust to other load)"})
     return out
 
 
