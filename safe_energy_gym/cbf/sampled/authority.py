@@ -814,7 +814,9 @@ def _evaluate(ev: _Evaluator, region: _Region, face_list, groups, kids, target: 
             sub.D = [(pr[0][keep], pr[1][keep]) for pr in bx.D]
             sub.b = [(pr[0][keep], pr[1][keep]) for pr in bx.b]
             sub.qlo, sub.qhi = qlo[keep], qhi[keep]
-            sub.dqlo, sub.dqhi = bx.dqlo[keep], bx.dqhi[keep]  # the enclosure's own speed box (a superset)
+            # the speed box tightened by the region (every state of R in the box has its speeds in it); the
+            # stacked enclosure was taken over the untightened box, a superset
+            sub.dqlo, sub.dqhi = dlo[keep], dhi[keep]
             a = ev.decelerations(sub, face_list, groups)
             vals = _group_values(a, groups)
             per_face = a.max(axis=1)  # (F, N): each face's best candidate
