@@ -1129,3 +1129,28 @@ def prepare_rung(sel, verts, mu0, dD0: float, dDi, db0: float, dbi, t_b, t_D):
             mD = max(mD, (dD0 + sd) * inv)
         t_b[k] = mb
         t_D[k] = mD
+
+
+@njit
+def capped_update(idx, tau, cap2, smax, a: float, grow: float, base: float, ladder: float, dJ_r, jd_r, ok, abar,
+                  tau_out, dJ, djd, todo, rung) -> None:
+    """The fixed point's step of :func:`.margins.capped_tick_margins` for the sub-boxes ``idx`` on the rung
+    with box acceleration ``a``: Qbar_B = |caps_B|_2 + tau_B max_j 1/S_j; fits (Qbar_B <= a): converged
+    (ok, abar = Qbar_B, tau, the rung's J / J_dot qd radii), non-finite: given up, else moved to the rung
+    max(next, the first with Qbar_B <= a) (all in place)."""
+    lad = math.log(ladder)
+    for t in range(idx.shape[0]):
+        k = idx[t]
+        qbar = cap2[k] + tau[t] * smax[k]
+        if not math.isfinite(qbar):
+            todo[k] = False
+        elif qbar <= a:
+            ok[k] = True
+            abar[k] = qbar
+            tau_out[k] = tau[t]
+            dJ[k] = dJ_r
+            djd[k] = jd_r
+            todo[k] = False
+        else:
+            need = math.log(max(qbar, a) * grow / base) / lad
+            rung[k] = int(max(rung[k] + 1.0, math.ceil(need - 1e-12)))

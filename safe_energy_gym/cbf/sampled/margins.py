@@ -224,7 +224,7 @@ def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, caps, dt: float, encl
     smax = Sinv.max(axis=1)
     adq = np.abs(dq0)
     base = max(float(cap2.min()), 1e-6) * grow
-    rung = np.maximum(np.ceil(np.log(grow * np.maximum(cap2, 1e-6) / base) / math.log(ladder) - 1e-12), 0).astype(int)
+    rung = np.maximum(np.ceil(np.log(grow * np.maximum(cap2, 1e-6) / base) / math.log(ladder) - 1e-12), 0).astype(np.int64)
     todo = np.ones(K, dtype=bool)
     cache: dict = {}
     for _ in range(max_iter):
@@ -239,20 +239,8 @@ def capped_tick_margins(q0, dq0, x0_terms, sub_lo, sub_hi, caps, dt: float, encl
             rad = cache[r]
             idx = np.flatnonzero(sel)
             tau = _k.capped_rung(verts, idx, rad["D0"], rad["D"], rad["b0"], rad["b"], Sinv, lam0, caps)
-            qbar = cap2[idx] + tau * smax[idx]
-            fit = np.isfinite(qbar) & (qbar <= a)
-            dead = ~np.isfinite(qbar)
-            f_idx = idx[fit]
-            out.ok[f_idx] = True
-            out.abar[f_idx] = qbar[fit]
-            out.tau[f_idx] = tau[fit]
-            out.dJ[f_idx] = rad["dJ"]
-            out.djd[f_idx] = rad["jd"]
-            todo[idx[fit | dead]] = False
-            g = idx[~fit & ~dead]
-            if g.size:
-                need = np.log(np.maximum(qbar[~fit & ~dead], a) * grow / base) / math.log(ladder)
-                rung[g] = np.maximum(rung[g] + 1, np.ceil(need - 1e-12)).astype(int)
+            _k.capped_update(idx, tau, cap2, smax, a, grow, base, ladder, rad["dJ"], rad["jd"], out.ok, out.abar,
+                             out.tau, out.dJ, out.djd, todo, rung)
     return out
 
 
