@@ -51,7 +51,7 @@ def _inside(spec: SafetySpec, rng: np.random.Generator) -> np.ndarray:
     model: Any = spec.model
     n = model.n
     lo, hi = (np.array([0.3, -1.0]), np.array([2.8, 1.0])) if n == 2 else (np.array([0.3, -2.5, -2.5]), np.array([2.8, -0.3, -0.3]))
-    box = [c for c in spec.constraints if isinstance(c, PositionLimits)][0]
+    box = next(c for c in spec.constraints if isinstance(c, PositionLimits))
     for _ in range(10000):
         q = rng.uniform(lo, hi)
         p = model.task_point(q)
