@@ -127,6 +127,8 @@ def solve_mfqp(psi0_clf: float, psi1_clf, a, s_max: float, p: float, u_ref=None)
 
     y_ref = perp(ur)
     cvec = perp(c1)
+    if sum(abs(v) for v in cvec) <= 1e-12 * sum(abs(v) for v in c1):
+        cvec = [0.0] * n  # psi1 parallel to a: what perp leaves is rounding (it would tilt u by p delta cvec)
     c0 = psi0_clf + s_max * sum(x * y for x, y in zip(c1, av, strict=False))
     delta = (c0 + sum(x * y for x, y in zip(cvec, y_ref, strict=False))) / (1.0 + p * sum(v * v for v in cvec))
     u = [s_max * ai + yi - p * delta * ci for ai, yi, ci in zip(av, y_ref, cvec, strict=False)]
@@ -135,6 +137,8 @@ def solve_mfqp(psi0_clf: float, psi1_clf, a, s_max: float, p: float, u_ref=None)
         lam = max(g_c, 0.0) / cc
         return MFQPSolution(tuple(ui - lam * ci for ui, ci in zip(ur, c1, strict=False)), lam / p, "infeasible",
                             False)
+    # the CLF row is active: delta = psi0 + psi1.u, taken from u itself so that the row holds to rounding
+    delta = max(delta, psi0_clf + sum(x * y for x, y in zip(c1, u, strict=False)))
     return MFQPSolution(tuple(u), delta, "clf+cbf")
 
 

@@ -112,6 +112,16 @@ def test_mfqp_solution_is_feasible_and_a_fixed_point(data):
     assert np.dot(a, sol.u) <= s_max + tol * (1 + np.abs(a).sum())
 
 
+def test_mfqp_clf_row_holds_when_psi1_is_parallel_to_a_tiny_cbf_normal():
+    """Found by hypothesis (whole tests/cbf run): psi1 || a with |a| ~ 1e-222 puts u near 1e221; the
+    rounding left by projecting psi1 off a tilted u by 1e-7 relative and broke psi0 + psi1.u <= delta."""
+    sol = solve_mfqp(0.0, [876.0, 876.0], [-1.937352112110121e-222] * 2, -1.0, 508.0, [0.0, 0.0])
+    assert sol.feasible and sol.case == "clf+cbf"
+    lhs = float(np.dot([876.0, 876.0], sol.u))
+    assert lhs <= sol.delta * (1 + 1e-12)
+    assert float(np.dot([-1.937352112110121e-222] * 2, sol.u)) <= -1.0 * (1 - 1e-12)
+
+
 def test_mfqp_reports_a_numerically_infeasible_cbf_row_instead_of_ignoring_it():
     """Found by hypothesis on a fresh clone: a = [2.2e-308], s_max = -4 needs u <= -1.8e308."""
     sol = solve_mfqp(0.0, [0.0], [2.2e-308], -4.0, 1.0, [0.0])
