@@ -29,17 +29,13 @@ from .._validate import check_nonnegative, check_positive
 from ..cbf._jit import njit
 from .interval import iv_add, iv_cos, iv_mul, iv_mul_f, iv_rsub_f, iv_sin, iv_sq, iv_sub, iv_sub_f
 from .kernels import (
-    KERNEL_DEPS,
     KIND_ARM,
     CompiledTerms,
     ModelKernels,
     enclosure_views,
-    refresh_cache_stamp,
     term_offsets,
     term_views,
 )
-
-refresh_cache_stamp(__file__, KERNEL_DEPS)  # recompile the cached kernels below after an edit of those files
 
 # ---- compiled terms (P = (l, g), :mod:`.kernels` for the layouts) ----
 

@@ -32,18 +32,14 @@ from ..cbf._jit import njit
 from ..errors import InvalidParameterError
 from .interval import iv_add, iv_add_f, iv_cos, iv_mul, iv_mul_f, iv_sin, iv_sq, iv_sub
 from .kernels import (
-    KERNEL_DEPS,
     KIND_CHAIN,
     CompiledTerms,
     ModelKernels,
     enclosure_views,
-    refresh_cache_stamp,
     term_offsets,
     term_size,
     term_views,
 )
-
-refresh_cache_stamp(__file__, KERNEL_DEPS)  # recompile the cached kernels below after an edit of those files
 
 # ---- compiled terms (:mod:`.kernels` for the layouts) ----
 # P = (g, lengths l (n), mass-point distances a (n), inertias about the mass point per kg I (n),

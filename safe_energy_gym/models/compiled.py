@@ -17,10 +17,8 @@ The outputs' layouts are those of :mod:`.kernels` (every kind returns arrays of 
 compiled caller serves all three). A model without ``kernel_kind`` (a user's model) has no compiled terms:
 call its Python methods.
 
-numba's cache keys a function on its own file only: a compiled caller in another file keeps the old code of
-these entries after models/ is edited. This module and the model files guard themselves
-(:func:`.kernels.refresh_cache_stamp`); a caller elsewhere can do the same with ``(model_file("compiled.py"),
-...)`` as its dependencies.
+numba's cache keys a function on its own file only; :mod:`safe_energy_gym.cbf._jit` keeps the stamps of
+every compiled file aligned, so a caller elsewhere never keeps stale code of these entries.
 """
 
 from __future__ import annotations
@@ -29,12 +27,9 @@ from ..cbf._jit import njit
 from .arm import arm_enclose, arm_enclose_into, arm_energies, arm_tick_terms, arm_tick_terms_into
 from .chain import chain_enclose, chain_enclose_into, chain_energies, chain_tick_terms, chain_tick_terms_into
 from .kernels import (
-    KERNEL_DEPS,
     KIND_ARM,
     KIND_PENDULUM,
     enclosure_views,
-    model_file,
-    refresh_cache_stamp,
     term_size,
     term_views,
 )
@@ -45,9 +40,6 @@ from .pendulum import (
     pendulum_tick_terms,
     pendulum_tick_terms_into,
 )
-
-# the entries below call the model files' kernels: recompile their cache after an edit of any of them
-refresh_cache_stamp(__file__, (*KERNEL_DEPS, model_file("pendulum.py"), model_file("arm.py"), model_file("chain.py")))
 
 
 @njit

@@ -38,7 +38,6 @@ call :mod:`.compiled`'s ``*_by_kind`` entries with ``(model.kernel_kind, model.k
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -46,33 +45,6 @@ import numpy as np
 
 from ..cbf._jit import njit
 from .protocol import Enclosure
-
-
-def refresh_cache_stamp(path: str, deps: tuple[str, ...]) -> bool:
-    """Touch ``path`` when one of ``deps`` (files it calls compiled functions from) is newer; True if it did.
-
-    numba's on-disk cache (``cache=True``) is keyed on the stamp of the function's own file only, so a cached
-    function keeps the old code of a callee defined in another file after that file is edited. numba reads
-    the stamp when the decorator runs: call this at the top of a module, before its ``@njit`` functions,
-    so that its cached functions are recompiled after a dependency changed. A read-only install is left
-    alone (its files do not change)."""
-    try:
-        own = os.stat(path).st_mtime
-        if any(os.stat(d).st_mtime > own for d in deps):
-            os.utime(path)
-            return True
-    except OSError:
-        pass
-    return False
-
-
-def model_file(name: str) -> str:
-    """Path of a file of this package (``models/<name>``)."""
-    return os.path.join(os.path.dirname(os.path.abspath(__file__)), name)
-
-
-#: what every model file's kernels call into (interval primitives, buffer layout helpers)
-KERNEL_DEPS = (model_file("interval.py"), model_file("kernels.py"))
 
 
 @njit
@@ -293,4 +265,4 @@ class CompiledTerms:
 
 
 __all__ = ["KIND_ARM", "KIND_CHAIN", "KIND_PENDULUM", "CompiledTerms", "ModelKernels", "as_state", "enclosure_views",
-           "KERNEL_DEPS", "enclosure_from_flat", "model_file", "refresh_cache_stamp", "term_offsets", "term_size", "term_slices", "term_views"]
+           "enclosure_from_flat", "term_offsets", "term_size", "term_slices", "term_views"]

@@ -21,16 +21,12 @@ from .._validate import check_nonnegative, check_positive
 from ..cbf._jit import njit
 from .interval import iv_mul_f, iv_sin
 from .kernels import (
-    KERNEL_DEPS,
     KIND_PENDULUM,
     CompiledTerms,
     ModelKernels,
     enclosure_views,
-    refresh_cache_stamp,
     term_views,
 )
-
-refresh_cache_stamp(__file__, KERNEL_DEPS)  # recompile the cached kernels below after an edit of those files
 
 # ---- compiled terms (P = (L, g), :mod:`.kernels` for the layouts) ----
 

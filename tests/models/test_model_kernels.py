@@ -300,15 +300,27 @@ def test_check_model_rejects_a_tick_terms_that_disagrees_with_the_methods():
         check_model(_WrongTickTerms())
 
 
-def test_refresh_cache_stamp_touches_a_module_only_when_a_dependency_is_newer(tmp_path):
-    from safe_energy_gym.models.kernels import refresh_cache_stamp
+def test_cache_stamps_are_aligned_to_the_newest_compiled_file(tmp_path):
+    from safe_energy_gym.cbf._jit import align_cache_stamps
 
-    own, dep = tmp_path / "caller.py", tmp_path / "callee.py"
-    own.write_text("x = 1\n")
-    dep.write_text("y = 2\n")
-    os.utime(own, (1_000_000, 1_000_000))
-    os.utime(dep, (2_000_000, 2_000_000))
-    assert refresh_cache_stamp(str(own), (str(dep),))  # the callee was edited after the caller's cache
-    assert own.stat().st_mtime > dep.stat().st_mtime
-    assert not refresh_cache_stamp(str(own), (str(dep),))  # up to date: left alone
-    assert not refresh_cache_stamp(str(tmp_path / "missing.py"), (str(dep),))  # unreadable: no error
+    caller, callee = tmp_path / "caller.py", tmp_path / "callee.py"
+    caller.write_text("x = 1\n")
+    callee.write_text("y = 2\n")
+    os.utime(caller, (1_000_000, 1_000_000))
+    os.utime(callee, (2_000_000, 2_000_000))
+    assert align_cache_stamps([str(caller), str(callee)])  # the callee was edited after the caller's cache
+    assert caller.stat().st_mtime == callee.stat().st_mtime == 2_000_000
+    assert not align_cache_stamps([str(caller), str(callee)])  # up to date: left alone
+    assert not align_cache_stamps([str(caller), str(tmp_path / "missing.py")])  # unreadable: no error
+
+
+def test_every_file_with_compiled_functions_is_in_the_stamp_list():
+    import pathlib
+
+    import safe_energy_gym
+    from safe_energy_gym.cbf._jit import COMPILED_FILES
+
+    root = pathlib.Path(safe_energy_gym.__file__).parent
+    found = sorted(str(p.relative_to(root)) for p in root.rglob("*.py")
+                   if p.name != "_jit.py" and "import njit" in p.read_text())
+    assert found == sorted(COMPILED_FILES)
