@@ -77,8 +77,9 @@ bound: such a region is rejected with an error.
 **Measured** (ArmReach-v0 defaults: box (-0.4, 0.8)-(0.4, 1.6) m, 0.1-10 kg per link, u_max 1000 N m; a
 loaded 2-core machine): single faces verified at a_b = 3 m/s^2 (6,771 boxes, about 100 s; sampled
 authority over R(3): 41.7 m/s^2) and not within 20,000 boxes at 10; upper box corners (pairs) verified at
-1.0 and 1.5, not within budget at 3; lower corners (x face + y lower face) not verified at 1.0: there
-the sampled authority of one torque for both is 1.9 m/s^2 (so a_b = 3 has no pair authority there). The
+0.5, 1.0 and 1.5, not within budget at 3; lower corners (x face + y lower face) not verified at 0.5, 1.0
+or 1.5 (240-300 s per pair; the best centre values stay at 1.66 m/s^2, the box bounds below 0), and the
+sampled authority of one torque for both there is 1.9 m/s^2 (so a_b = 3 has no pair authority there). The
 3-link ChainReach-v0 chain (0.1-10 kg per rod, armature 0.01) is not certified: the relative drift
 bound over a 0.002 rad box already exceeds the light corners' margin. Cache the result
 (:func:`certified_braking_authority_for_spec` with ``cache_dir``): it is far above 10 s.
