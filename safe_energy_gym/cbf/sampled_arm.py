@@ -47,7 +47,11 @@ What is NOT proven here (stated plainly, measured instead by the adversarial ben
   side of each strip: for every mass in the box, not only at the box's heaviest); ticks that turn
   more than ``kernels_arm.ID_MAX_TURN`` rad are skipped;
 - the braking authority a_b is a constant chosen for the default box, arm and actuator (it must hold
-  against gravity and the centrifugal terms at the speeds the barrier allows); it is not derived.
+  against gravity and the centrifugal terms at the speeds the barrier allows). For ArmReach-v0's default
+  configuration it is *certified for single faces* (:mod:`.sampled.authority`: branch and bound over the
+  region the barrier admits, a shipped certificate, ``guarantee["braking_authority"]``), but not for two
+  faces at once: at the box's lower corners one torque braking both faces reaches only about 1.9 m/s^2
+  for every mass at sampled states, so recursive feasibility at those corners is not proven.
 When no admissible torque exists the filter returns the least-violating one with certified=False.
 
 The per-tick decision is compiled (:mod:`.kernels_arm`, one copy of the math): the scalar filter calls
@@ -90,6 +94,28 @@ FAILING_AT_LOW_RATE = (
     "gains a speed from which no torque brakes at a_b for every mass still in the box once the drift margin "
     "(quadratic in dt) is added; those ticks are infeasible and reported uncertified (least-violating torque)"
 )
+
+
+def braking_statement(spec, a_b: float) -> dict:
+    """``guarantee["braking_authority"]``: the shipped certificate of a_b for this configuration (single faces:
+    some torque decelerates toward each face by >= a_b for every mass, from every state the barrier admits;
+    :mod:`.sampled.authority`, branch and bound, computed offline) and what it does not cover."""
+    from .sampled.authority import shipped_certificate
+
+    cert = shipped_certificate(spec, a_b)
+    if cert is None:
+        single = ("not checked for this configuration (certified_braking_authority_for_spec in "
+                  "cbf/sampled/authority.py checks it, about 10-100 s)")
+    elif cert.get("status") == "certified":
+        single = f"certified (branch and bound, shipped certificate: {cert.get('covered', 'single faces')})"
+    else:
+        single = f"not certified: {cert.get('status')}"
+    return {"a_b": float(a_b), "single_faces": single,
+            "pairs": "not proven: at ArmReach-v0's default box the lower corners (an x face with the lower y face) "
+                     "have, at sampled states, at most about 1.9 m/s^2 of deceleration toward both from one torque "
+                     "for every mass, below a_b = 3 (the branch and bound certifies the upper corners at 1.5, "
+                     "not at 3)",
+            "not_covered": (cert or {}).get("not_covered", "")}
 
 
 def rate_statement(dt: float) -> dict:
@@ -156,8 +182,10 @@ class _ArmSettings:
         self._faces, self._act, self._poly, self._rows = K.work_views(self._cfg, self._work)
         self.guarantee = {
             "certified_config": False,  # see "what is NOT proven" in the module docstring
-            "reason": "the arm's within-tick drift margin, identification error margin and braking authority "
-                      "a_b are heuristic (measured safe in the adversarial bench, not proven)",
+            "reason": "the arm's within-tick drift margin and identification error margin are heuristic, and the "
+                      "braking authority a_b is not proven for two faces at once (measured safe in the "
+                      "adversarial bench, not proven)",
+            "braking_authority": braking_statement(spec, a_b),
             "a_b": a_b,
             "tick_dt": self.dt,
             "u_max": self.U,
@@ -165,7 +193,8 @@ class _ArmSettings:
             "initial_set": "every face: |v toward it| <= sqrt(2 a_b (d - eps_d)); x_e_dot <= v_d - eps_v",
             "proven": "exact worst case over the mass box of every face acceleration; rigorous cuts",
             "heuristic": "within-tick drift margin (its dependence on dt and the torque derived, the factor drift "
-                         "chosen), identification error margin, braking authority a_b",
+                         "chosen), identification error margin, braking authority a_b for two faces at once (a box "
+                         "corner; single faces: see braking_authority)",
             "rate": rate_statement(self.dt),
         }
 

@@ -203,3 +203,49 @@ def test_cached_result_is_returned_for_the_same_configuration(tmp_path):
     assert not r1["cached"] and r2["cached"] and a1 == a2 and r2["status"] == r1["status"]
     _a3, r3 = A.certified_braking_authority_for_spec(spec, cache_dir=tmp_path, pairs="none", time_limit=BIG_TIME, max_boxes=MAX_BOXES + 1)
     assert not r3["cached"]
+
+
+def _arm_reach_filter(constraint="position", **kw):
+    import gymnasium as gym
+
+    import safe_energy_gym  # noqa: F401  (registers the ids)
+
+    env = gym.make("safe_energy_gym/SafeArmReach-v0", constraint=constraint, **kw)
+    while not hasattr(env, "filter"):
+        env = env.env
+    return env.filter
+
+
+def test_arm_default_filter_reports_its_shipped_single_face_certificate_and_the_unproven_pairs():
+    from safe_energy_gym.cbf.sampled.authority import shipped_certificate
+
+    for constraint in ("position", "velocity"):
+        f = _arm_reach_filter(constraint)
+        cert = shipped_certificate(f.spec, f.a_b)
+        assert cert is not None and cert["status"] == "certified" and cert["a_b"] == f.a_b == 3.0
+        statement = f.guarantee["braking_authority"]
+        assert statement["single_faces"].startswith("certified")
+        assert statement["pairs"].startswith("not proven")
+        assert f.guarantee["certified_config"] is False
+
+
+def test_a_configuration_without_a_shipped_certificate_says_not_checked():
+    from safe_energy_gym.cbf.sampled.authority import shipped_certificate
+
+    f = _arm_reach_filter("position", u_max=500.0)
+    assert shipped_certificate(f.spec, f.a_b) is None
+    assert f.guarantee["braking_authority"]["single_faces"].startswith("not checked")
+
+
+def test_shipped_certificate_is_reproduced_by_a_fresh_branch_and_bound(tmp_path):
+    """The shipped file is what the computation gives (a budget in boxes: the same under any load)."""
+    from safe_energy_gym.cbf.sampled.authority import SHIPPED_SETTINGS, certified_braking_authority_for_spec, shipped_certificate
+
+    f = _arm_reach_filter("position")
+    shipped = shipped_certificate(f.spec, f.a_b)
+    a, rep = certified_braking_authority_for_spec(f.spec, cache_dir=tmp_path, a_reg=f.a_b, **SHIPPED_SETTINGS)
+    assert not rep["cached"]
+    assert a == shipped["a_b"] and rep["status"] == shipped["status"]
+    got = rep["single_faces"]["steps"][-1]["per_face"]
+    want = shipped["single_faces"]["steps"][-1]["per_face"]
+    assert np.allclose(got, want, rtol=1e-9)

@@ -89,6 +89,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import time
 
 import numpy as np
@@ -1086,6 +1087,20 @@ def certified_braking_authority(model, faces, u_max, scale_lo, scale_hi, *, a_re
 CACHE_VERSION = 1
 
 
+def _cache_key(spec, kwargs: dict) -> str | None:
+    """File name (no folder) of a configuration's result: a hash of the model's repr, the position faces,
+    u_max, the scale box, the keyword arguments and :data:`CACHE_VERSION`; None for a model whose repr names
+    a memory address (no stable repr)."""
+    import hashlib
+    import json
+
+    if " at 0x" in repr(spec.model):
+        return None
+    blob = json.dumps([CACHE_VERSION, type(spec.model).__name__, repr(spec.model), position_faces(spec),
+                       list(spec.u_max), [list(b) for b in spec.scale_box], sorted((k, repr(v)) for k, v in kwargs.items())])
+    return f"authority_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.json"
+
+
 def certified_braking_authority_for_spec(spec, cache_dir=None, **kwargs):
     """:func:`certified_braking_authority` for a :class:`~safe_energy_gym.cbf.spec.SafetySpec`: its model, position
     faces (:func:`position_faces`), u_max and scale box; keyword arguments as there (e.g. ``a_reg``, ``eps_d``).
@@ -1093,24 +1108,18 @@ def certified_braking_authority_for_spec(spec, cache_dir=None, **kwargs):
     cache_dir: a folder for results (JSON, one file per configuration: the model's repr, faces, u_max, scale
     box, the keyword arguments and :data:`CACHE_VERSION`), so the branch and bound runs once per configuration;
     None: no cache. A model whose repr names a memory address (no stable repr) is never cached."""
-    import hashlib
     import json
-    import os
 
     box = spec.scale_box
-    faces = position_faces(spec)
-    key = None
-    if cache_dir is not None and " at 0x" not in repr(spec.model):
-        blob = json.dumps([CACHE_VERSION, type(spec.model).__name__, repr(spec.model), faces, list(spec.u_max),
-                           [list(b) for b in box], sorted((k, repr(v)) for k, v in kwargs.items())])
-        key = os.path.join(os.fspath(cache_dir), f"authority_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.json")
-        if os.path.exists(key):
-            with open(key, encoding="utf-8") as fh:
-                rep = json.load(fh)
-            rep["cached"] = True
-            return float(rep["a_b"]), rep
-    a_b, rep = certified_braking_authority(spec.model, faces, spec.u_max, [b[0] for b in box], [b[1] for b in box],
-                                           **kwargs)
+    name = _cache_key(spec, kwargs) if cache_dir is not None else None
+    key = os.path.join(os.fspath(cache_dir), name) if name is not None else None
+    if key is not None and os.path.exists(key):
+        with open(key, encoding="utf-8") as fh:
+            rep = json.load(fh)
+        rep["cached"] = True
+        return float(rep["a_b"]), rep
+    a_b, rep = certified_braking_authority(spec.model, position_faces(spec), spec.u_max, [b[0] for b in box],
+                                           [b[1] for b in box], **kwargs)
     if key is not None:
         os.makedirs(os.path.dirname(key), exist_ok=True)
         with open(key, "w", encoding="utf-8") as fh:
@@ -1119,5 +1128,26 @@ def certified_braking_authority_for_spec(spec, cache_dir=None, **kwargs):
     return a_b, rep
 
 
-__all__ = ["certified_braking_authority", "certified_braking_authority_for_spec", "position_faces",
+#: folder of the certificates shipped with the package (computed offline by
+#: ``certified_braking_authority_for_spec(spec, cache_dir=SHIPPED_DIR, a_reg=a_b, **SHIPPED_SETTINGS)``)
+SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "certificates")
+#: the settings every shipped certificate was computed with (a budget in boxes: the same result under any load)
+SHIPPED_SETTINGS = {"pairs": "none", "max_boxes": 20000, "time_limit": 1e9}
+
+
+def shipped_certificate(spec, a_b: float) -> dict | None:
+    """The shipped single-face certificate of ``a_b`` for ``spec``'s configuration (its report, with
+    ``status`` "certified" or not), or None when none was computed for it (nothing runs here: a lookup)."""
+    import json
+
+    name = _cache_key(spec, {"a_reg": float(a_b), **SHIPPED_SETTINGS})
+    path = os.path.join(SHIPPED_DIR, name) if name is not None else None
+    if path is None or not os.path.exists(path):
+        return None
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+__all__ = ["SHIPPED_DIR", "SHIPPED_SETTINGS", "certified_braking_authority", "certified_braking_authority_for_spec",
+           "position_faces", "shipped_certificate",
            "sample_region", "sampled_braking_authority"]
