@@ -63,13 +63,13 @@ A_SCREEN, A_LHS0 = 12, 13
 W_ACT, W_POLY, W_ROWS = 0, N_ACT * ACT_W, N_ACT * ACT_W + 4 * POLY_CAP
 
 
-def make_cfg(l, g, u_max, dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange, identify,
+def make_cfg(length, g, u_max, dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange, identify,
              velocity, box0, faces, screen: bool = True) -> np.ndarray:
     """The settings array (see the module docstring). velocity: (axis, v_max) or None; faces: 4 rows of
     (axis k, sigma, bound m); screen: use :func:`screened_out` (False: every row's exact worst case is
     evaluated; the decisions are the same, tests compare the two)."""
     cfg = np.zeros(CFG_SIZE)
-    cfg[:14] = (l, g, u_max[0], u_max[1], dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange,
+    cfg[:14] = (length, g, u_max[0], u_max[1], dt, a_b, lam, h_smooth, eps_d, eps_v, drift, lam_v, max_exchange,
                 1.0 if identify else 0.0)
     if velocity is not None:
         cfg[C_HASVEL], cfg[C_VAXIS], cfg[C_VMAX] = 1.0, velocity[0], velocity[1]

@@ -122,7 +122,7 @@ def test_tally_from_the_vector_arrays_equals_the_tally_from_the_per_env_dicts(en
 
 
 def test_tally_from_crafted_arrays_honours_masks_missing_keys_and_nan_as_the_dicts_do():
-    a, b = _tally_pair(_crafted_infos(), N)
+    a, _b = _tally_pair(_crafted_infos(), N)
     s = a.summary()
     assert s["violations"] == 1 + 4 and s["violation_ticks"] == 3 + 3 and s["interventions"] == 2
     assert s["fallbacks"] == 3 and s["uncertified_steps"] == 2 and s["uncertified_ticks"] == 9

@@ -239,7 +239,11 @@ def test_a_configuration_without_a_shipped_certificate_says_not_checked():
 
 def test_shipped_certificate_is_reproduced_by_a_fresh_branch_and_bound(tmp_path):
     """The shipped file is what the computation gives (a budget in boxes: the same under any load)."""
-    from safe_energy_gym.cbf.sampled.authority import SHIPPED_SETTINGS, certified_braking_authority_for_spec, shipped_certificate
+    from safe_energy_gym.cbf.sampled.authority import (
+        SHIPPED_SETTINGS,
+        certified_braking_authority_for_spec,
+        shipped_certificate,
+    )
 
     f = _arm_reach_filter("position")
     shipped = shipped_certificate(f.spec, f.a_b)

@@ -126,9 +126,9 @@ def test_drift_bound_is_far_below_the_torque_box_bound_at_the_light_corner():
     whole-torque-box bound (M3) and below a braking deceleration of a few m/s^2."""
     f = _arm()
     q, dq = np.array([1.6, 0.2]), np.array([0.5, -0.4])
-    D0, Ds, b0, bs, *_ = f._terms(q, dq)
+    _D0, _Ds, b0, bs, *_ = f._terms(q, dq)
     u = b0 + 0.1 * bs[0] + 0.1 * bs[1] + np.array([0.5, -0.3])  # near gravity compensation at 0.1 kg
-    marg, drift, box_drift, _ = _bounds_for(f, q, dq, u)
+    _marg, drift, box_drift, _ = _bounds_for(f, q, dq, u)
     B = _sub_box(f, np.array([0.1, 0.1]))
     task = [i for i, fc in enumerate(f.faces) if fc[1] is not None]
     assert np.all(drift[task, B] < 0.05 * box_drift[task, B])
