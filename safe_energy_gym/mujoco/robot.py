@@ -420,11 +420,14 @@ class MujocoRobot:
         (J), -sum m_b g . x_b (+ the springs' energy in V0)."""
         self._set_pos(q)
         d, m = self._d, self.mjmodel
-        g = np.array(m.opt.gravity, dtype=float)
-        mass = m.body_mass
-        vals = []
-        for grp in (self.known_bodies, *self.groups):
-            vals.append(float(-sum(mass[b] * (g @ d.xipos[b]) for b in grp)))
+        W = getattr(self, "_pot_weights", None)
+        if W is None:  # (p + 1, nbody): each group's body masses (kg), the known bodies first
+            W = np.zeros((1 + len(self.groups), m.nbody))
+            for r, grp in enumerate((self.known_bodies, *self.groups)):
+                for b in grp:
+                    W[r, b] = m.body_mass[b]
+            self._pot_weights = W
+        vals = (-(W @ (d.xipos @ np.asarray(m.opt.gravity, dtype=float)))).tolist()
         dqs = np.asarray(q, dtype=float) - self._spring_ref
         v0 = vals[0] + 0.5 * float(self._stiff @ (dqs * dqs))
         return v0, vals[1:]
