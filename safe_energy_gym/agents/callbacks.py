@@ -21,10 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .vector_infos import info_column, info_columns, split_vector_infos
-
-#: (key, default) of the entries of ``info["safety"]`` the tally reads (as :meth:`SafetyTally.update` reads them)
-_SAFETY_DEFAULTS = (("intervened", None), ("fallbacks", 0), ("uncertified_ticks", 0), ("certified", True))
+from .vector_infos import split_vector_infos
 
 
 class SafetyTally:
@@ -83,7 +80,7 @@ class SafetyTally:
         Where ``infos`` carries the step's batched Gymnasium infos (``infos.vector_infos``, as
         :class:`~safe_energy_gym.agents.vec_env.GymnasiumVecEnv` gives on a step where no episode ended) the
         tally reads those arrays instead of the per-env dicts, and counts them with the next steps', at once,
-        when its counts are read (or :attr:`PENDING_STEPS` steps wait): the same counts as :meth:`update_vector`
+        when its counts are read (or :attr:`PENDING_STEPS` steps wait): the same counts as the per-env dicts
         step by step. Those arrays must stay as the vector env returned them (they do: see
         :class:`~safe_energy_gym.agents.vec_env.VectorStepInfos`)."""
         vector = getattr(infos, "vector_infos", None)
@@ -118,37 +115,6 @@ class SafetyTally:
                 d["episodes"] += 1
         self._add(d, h_min)
 
-    def update_vector(self, infos: dict[str, Any], num_envs: int, dones: Sequence[bool] | None = None) -> bool:
-        """Add one vectorized step from Gymnasium's batched ``infos`` of ``num_envs`` envs (per-env arrays with
-        ``"_key"`` masks), without per-env dicts: the same counts as :meth:`update` on
-        ``split_vector_infos(infos, num_envs)``. Returns False (and adds nothing) where a value the tally reads
-        is not one scalar per env (then pass the per-env dicts to :meth:`update`)."""
-        cost = info_column(infos, "cost", num_envs, 0.0)
-        ticks = info_column(infos, "violation_ticks", num_envs, 0)
-        hs = info_column(infos, "h_min", num_envs)
-        safety = info_columns(infos, "safety", num_envs, _SAFETY_DEFAULTS)
-        if cost is None or ticks is None or hs is None or safety is None:
-            return False
-        intervened, fallbacks, uncertified, certified = safety
-        if dones is not None and isinstance(dones, np.ndarray):
-            dones = dones.tolist()
-        d = {
-            "steps": num_envs,
-            "violations": len([c for c in cost if c > 0]),
-            "violation_ticks": sum(map(int, ticks)),
-            "interventions": len([x for x in intervened if x]),
-            "fallbacks": sum(map(int, fallbacks)),
-            "uncertified_ticks": sum(map(int, uncertified)),
-            "uncertified_steps": len([x for x in certified if not x]),
-            "episodes": 0 if dones is None else len([x for x in dones[:num_envs] if x]),
-        }
-        h_min = math.inf
-        for h in hs:
-            if h is not None and h < h_min:
-                h_min = float(h)
-        self._add(d, h_min)
-        return True
-
     def _add(self, d: dict[str, int], h_min: float) -> None:
         """Add counts ``d`` (keys :attr:`TOTAL_KEYS`) and their minimum h."""
         for k, v in d.items():
@@ -162,7 +128,7 @@ class SafetyTally:
     def _flush(self) -> None:
         """Count the pending steps: in one numpy pass where every value read is a numeric 1-D array of one entry
         per env (with boolean masks) and every step has the same number of envs (:func:`_count_steps`), else
-        step by step (:meth:`update_vector`, or the per-env dicts)."""
+        step by step from the per-env dicts."""
         if not self._pending:
             return
         pending, self._pending = self._pending, []
@@ -174,8 +140,7 @@ class SafetyTally:
             self._add(d, h_min)
             return
         for infos, n, ended in pending:
-            if not self.update_vector(infos, n):
-                self.update(split_vector_infos(infos, n))
+            self.update(split_vector_infos(infos, n))
             self._add({"episodes": ended}, math.inf)
 
     @property
@@ -213,7 +178,7 @@ class SafetyTally:
 
 def _count_steps(steps: list[dict[str, Any]], n: int) -> tuple[dict[str, int], float] | None:
     """(counts by :attr:`SafetyTally.TOTAL_KEYS` but ``episodes``, minimum h) of the batched infos ``steps`` of
-    ``n`` envs each, all at once: the same counts as :meth:`SafetyTally.update_vector` step by step. None where
+    ``n`` envs each, all at once: the same counts as :meth:`SafetyTally.update` on their per-env dicts. None where
     a value read or its mask is not a 1-D numpy array of ``n`` entries, a value not numeric (bool, int, float;
     a count finite) or a mask not boolean."""
     shape = (n,)

@@ -15,7 +15,7 @@ import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import safe_energy_gym  # noqa: F401  (registers the ids)
-from safe_energy_gym.agents.callbacks import SafetyTally
+from safe_energy_gym.agents.callbacks import SafetyTally, _count_steps
 from safe_energy_gym.agents.envs import wrap_safety
 from safe_energy_gym.agents.vec_env import GymnasiumVecEnv, VectorStepInfos, make_vector_env
 from safe_energy_gym.agents.vector_infos import info_column, split_vector_infos
@@ -57,12 +57,17 @@ def _crafted_infos() -> list[dict]:
     ]
 
 
-def _tally_pair(infos_seq, num_envs, dones_seq=None):
+def _tally_pair(infos_seq, num_envs, dones_seq=None, all_arrays=True):
+    """Each step counted from its batched arrays (the adapter's way, one step per count) and from the per-env
+    dicts; with ``all_arrays`` the array path must really be taken for every step (no fallback to the dicts)."""
     by_arrays, by_dicts = SafetyTally(), SafetyTally()
+    by_arrays.PENDING_STEPS = 1
     for k, infos in enumerate(infos_seq):
         dones = None if dones_seq is None else dones_seq[k]
-        assert by_arrays.update_vector(infos, num_envs, dones)
-        by_dicts.update(split_vector_infos(infos, num_envs), dones)
+        rows = split_vector_infos(infos, num_envs)
+        assert not all_arrays or _count_steps([infos], num_envs) is not None, k
+        by_arrays.update(VectorStepInfos(rows, vector_infos=infos), dones)
+        by_dicts.update(rows, dones)
         assert by_arrays.summary() == by_dicts.summary(), k
     return by_arrays, by_dicts
 
@@ -122,7 +127,9 @@ def test_tally_from_the_vector_arrays_equals_the_tally_from_the_per_env_dicts(en
 
 
 def test_tally_from_crafted_arrays_honours_masks_missing_keys_and_nan_as_the_dicts_do():
-    a, _b = _tally_pair(_crafted_infos(), N)
+    crafted = _crafted_infos()
+    assert _count_steps(crafted[:1], N) is not None  # the masked arrays are counted as arrays
+    a, _b = _tally_pair(crafted, N, all_arrays=False)  # (the shared scalars of step 2 through the dicts)
     s = a.summary()
     assert s["violations"] == 1 + 4 and s["violation_ticks"] == 3 + 3 and s["interventions"] == 2
     assert s["fallbacks"] == 3 and s["uncertified_steps"] == 2 and s["uncertified_ticks"] == 9
@@ -131,11 +138,9 @@ def test_tally_from_crafted_arrays_honours_masks_missing_keys_and_nan_as_the_dic
 
 
 def test_tally_refuses_arrays_it_cannot_read_as_one_scalar_per_env():
-    tally = SafetyTally()
-    assert not tally.update_vector({"cost": np.zeros((N, 2))}, N)
-    assert not tally.update_vector({"safety": np.zeros(N)}, N)
-    assert not tally.update_vector({"cost": np.zeros(N), "_cost": np.ones(N - 1, bool)}, N)
-    assert tally.summary()["steps"] == 0
+    assert _count_steps([{"cost": np.zeros((N, 2))}], N) is None
+    assert _count_steps([{"safety": np.zeros(N)}], N) is None
+    assert _count_steps([{"cost": np.zeros(N), "_cost": np.ones(N - 1, bool)}], N) is None
 
 
 @pytest.mark.parametrize("k", range(4))
