@@ -624,17 +624,6 @@ def _radius(pair, x0) -> np.ndarray:
     return np.maximum(np.abs(hi - x0), np.abs(x0 - lo))
 
 
-def _enclosure_of(boxes: _Boxes, b: int):
-    """The stacked enclosure's entry b as a protocol Enclosure."""
-    from ...models.protocol import Enclosure
-
-    def one(pr):
-        return (pr[0][b], pr[1][b])
-
-    return Enclosure(D0=one(boxes.D0), D=[one(pr) for pr in boxes.D], b0=one(boxes.b0), b=[one(pr) for pr in boxes.b],
-                     p=one(boxes.p), J=one(boxes.J), jd=one(boxes.jd))
-
-
 # ---------------------------------------------------------------------- branch and bound
 def _initial_q_box(model, faces):
     n = int(model.n)

@@ -147,10 +147,6 @@ class TickMargins:
                                       self.cap if capped else none, self.tau if capped else none,
                                       self.Sinv if capped else np.zeros((K, n)))
 
-    def accel_bound0(self) -> np.ndarray:
-        """Bound of |qdd(x0)|_2 at the tick start per sub-box (K,) (rad/s^2): the cap, or abar."""
-        return self.abar if self.cap is None else np.where(self.ok, self.cap, np.inf)
-
 
 def enclosure_arrays(E) -> tuple:
     """The 14 arrays (D0 lo, hi, Ds lo, hi, b0 lo, hi, bs lo, hi, p lo, hi, J lo, hi, jd lo, hi) of an
